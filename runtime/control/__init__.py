@@ -1,0 +1,1 @@
+"""SCARA kinematics, the hybrid visual controller and the picking state machine."""

@@ -1,0 +1,1 @@
+"""The obstacle separation planner: one pure function per equation of the paper."""

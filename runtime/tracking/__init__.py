@@ -1,0 +1,1 @@
+"""Deep SORT for berries: Kalman filter, matching, track and tracker modules."""

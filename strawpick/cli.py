@@ -1,0 +1,246 @@
+"""The ``strawpick`` command: one entry point, subcommands in an explicit table.
+
+Each subcommand is a few lines over a library function, defined in the package that owns it
+as a :class:`Command`. The table below names the module and attribute of each; a module is
+imported only when its command runs, so ``strawpick perceive`` on a robot computer never imports
+torch, and a command whose extra is not installed says which extra to install.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import os
+import sys
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+from strawpick import __version__
+
+
+@dataclass(frozen=True)
+class Command:
+    """A subcommand: ``configure`` adds its arguments, ``run`` does the work and returns an exit
+    status."""
+
+    configure: Callable[[argparse.ArgumentParser], None]
+    run: Callable[[argparse.Namespace], int]
+
+
+@dataclass(frozen=True)
+class Entry:
+    path: tuple[str, ...]  # ("model", "info") or ("detect",)
+    target: str  # "strawpick.models.cli:INFO"
+    help: str
+    extra: str  # the install extra it needs ("" for the base install)
+
+
+COMMANDS: tuple[Entry, ...] = (
+    Entry(
+        ("model", "info"), "strawpick.models.cli:INFO", "darknet's layer table of a cfg", "train"
+    ),
+    Entry(
+        ("model", "forward"),
+        "strawpick.models.cli:FORWARD",
+        "run a cfg + weights on a tensor and dump the [yolo] outputs",
+        "train",
+    ),
+    Entry(
+        ("model", "convert"),
+        "strawpick.models.cli:CONVERT",
+        "convert between darknet .weights and a PyTorch checkpoint",
+        "train",
+    ),
+    Entry(
+        ("detect",), "strawpick.models.cli:DETECT", "detect berries in images (PyTorch)", "train"
+    ),
+    Entry(
+        ("data", "convert"),
+        "strawpick.datasets.cli:CONVERT",
+        "convert a dataset between yolo, labelme and coco",
+        "train",
+    ),
+    Entry(
+        ("data", "check"),
+        "strawpick.datasets.cli:CHECK",
+        "report every problem in a dataset",
+        "train",
+    ),
+    Entry(
+        ("data", "split"),
+        "strawpick.datasets.cli:SPLIT",
+        "split a dataset into train/valid",
+        "train",
+    ),
+    Entry(
+        ("data", "stats"),
+        "strawpick.datasets.cli:STATS",
+        "class counts and box-size plots",
+        "train",
+    ),
+    Entry(
+        ("data", "show"),
+        "strawpick.datasets.cli:SHOW",
+        "a contact sheet with the boxes drawn",
+        "train",
+    ),
+    Entry(
+        ("data", "anchors"),
+        "strawpick.datasets.cli:ANCHORS",
+        "darknet's k-means anchors for a dataset, written into a cfg",
+        "train",
+    ),
+    Entry(
+        ("data", "synth"),
+        "strawpick.sim_eval.synth_cli:SYNTH",
+        "render a labelled synthetic dataset in the simulator",
+        "sim",
+    ),
+    Entry(
+        ("data", "reid-from-tracks"),
+        "strawpick.sim_eval.reid_cli:REID_FROM_TRACKS",
+        "build re-ID identity folders from videos or simulator ground truth",
+        "sim",
+    ),
+    Entry(
+        ("train", "detector"),
+        "strawpick.train.cli:TRAIN_DETECTOR",
+        "train a YOLOv4 detector the way darknet does",
+        "train",
+    ),
+    Entry(
+        ("train", "reid"),
+        "strawpick.train.reid_cli:TRAIN_REID",
+        "train the Deep SORT appearance descriptor",
+        "train",
+    ),
+    Entry(
+        ("eval", "detector"),
+        "strawpick.train.cli:EVAL_DETECTOR",
+        "AP@0.5 per class, mAP@0.5:0.95, PR curves",
+        "train",
+    ),
+    Entry(
+        ("eval", "tracker"),
+        "strawpick.sim_eval.tracking_cli:EVAL_TRACKER",
+        "MOTA, IDF1 and ID switches on MOTChallenge sequences",
+        "sim",
+    ),
+    Entry(
+        ("export", "onnx"),
+        "strawpick.export.cli:ONNX",
+        "export the detector or descriptor to ONNX, verified against PyTorch",
+        "train",
+    ),
+    Entry(
+        ("export", "bundle"),
+        "strawpick.export.cli:BUNDLE",
+        "the deployment bundle for the robot computer",
+        "train",
+    ),
+    Entry(
+        ("perceive",),
+        "strawpick.runtime.perceive_cli:PERCEIVE",
+        "run the perception loop on a camera, a recording or the simulator",
+        "",
+    ),
+    Entry(
+        ("plan",), "strawpick.runtime.plan_cli:PLAN", "print the separation plan for a scene", ""
+    ),
+    Entry(
+        ("sim", "eval"),
+        "strawpick.sim_eval.cli:EVAL",
+        "the simulated picking evaluation (Table 1 and Table 2)",
+        "sim",
+    ),
+    Entry(
+        ("demo",),
+        "strawpick.demo:DEMO",
+        "the whole loop: synthesise, train, export, evaluate in simulation",
+        "all",
+    ),
+)
+
+
+def _load(entry: Entry) -> Command:
+    module_name, attr = entry.target.split(":")
+    try:
+        module = importlib.import_module(module_name)
+    except ModuleNotFoundError as exc:
+        if exc.name and exc.name.split(".")[0] != "strawpick":
+            hint = f" (pip install 'strawpick[{entry.extra}]')" if entry.extra else ""
+            raise SystemExit(
+                f"strawpick {' '.join(entry.path)}: needs the package {exc.name!r}{hint}"
+            ) from None
+        raise
+    command = getattr(module, attr)
+    if not isinstance(command, Command):
+        raise TypeError(f"{entry.target} is not a strawpick.cli.Command")
+    return command
+
+
+def _groups() -> dict[str, list[Entry]]:
+    groups: dict[str, list[Entry]] = {}
+    for entry in COMMANDS:
+        groups.setdefault(entry.path[0], []).append(entry)
+    return groups
+
+
+def _usage() -> str:
+    lines = [
+        f"strawpick {__version__}: the vision and picking stack of a strawberry robot",
+        "",
+        "usage: strawpick COMMAND [SUBCOMMAND] [options]   (--help on any command)",
+        "",
+    ]
+    for entry in COMMANDS:
+        lines.append(f"  {' '.join(entry.path):<24} {entry.help}")
+    return "\n".join(lines)
+
+
+def build_parser(entry: Entry, command: Command) -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="strawpick " + " ".join(entry.path), description=entry.help
+    )
+    command.configure(parser)
+    return parser
+
+
+def find_entry(argv: Sequence[str]) -> tuple[Entry | None, list[str]]:
+    """The table entry named by the leading words of ``argv`` and the remaining arguments."""
+    groups = _groups()
+    if not argv or argv[0] not in groups:
+        return None, list(argv)
+    candidates = groups[argv[0]]
+    for entry in candidates:
+        n = len(entry.path)
+        if tuple(argv[:n]) == entry.path:
+            return entry, list(argv[n:])
+    return None, list(argv)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    args = list(sys.argv[1:] if argv is None else argv)
+    if not args or args[0] in ("-h", "--help", "help"):
+        print(_usage())
+        return 0
+    if args[0] in ("-V", "--version"):
+        print(f"strawpick {__version__}")
+        return 0
+    entry, rest = find_entry(args)
+    if entry is None:
+        groups = _groups()
+        if args[0] in groups:
+            names = ", ".join(" ".join(e.path) for e in groups[args[0]])
+            print(f"strawpick {args[0]}: choose one of: {names}", file=sys.stderr)
+        else:
+            print(f"strawpick: unknown command {args[0]!r}\n\n{_usage()}", file=sys.stderr)
+        return 2
+    command = _load(entry)
+    parsed = build_parser(entry, command).parse_args(rest)
+    return int(command.run(parsed) or 0)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

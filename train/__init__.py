@@ -1,0 +1,2 @@
+"""Training recipes: the darknet YOLOv4 loss and schedule, the descriptor's cosine metric
+learning, checkpoints, DDP and evaluation."""
