@@ -18,7 +18,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from strawpick.geometry import Intrinsics
-from strawpick.types import RGBDFrame
+from strawpick.types import RGBDFrame, Snapshot
 
 
 @dataclass(frozen=True)
@@ -107,6 +107,22 @@ class Gripper(Protocol):
         ...
 
     def state(self) -> GripperState: ...
+
+
+@runtime_checkable
+class PerceptionSource(Protocol):
+    """Where the controller gets its view of the world, one Snapshot per call.
+
+    Implemented by the perception loop (detector + tracker + localisation on camera frames) and
+    by the simulator's oracle perception. The controller names its target by track id; the
+    source keeps the target's last known position (``target_stale``) while it is not seen.
+    """
+
+    def snapshot(self) -> Snapshot:
+        """Grab the newest frame and return what it shows (arm frame)."""
+        ...
+
+    def set_target(self, track_id: int | None) -> None: ...
 
 
 @dataclass(frozen=True)
