@@ -1,0 +1,139 @@
+"""File-level helpers shared by the formats: image listing and sizes, copying, split lists, and
+output folders that appear only when complete.
+
+Output folders are written under a temporary sibling and renamed into place at the end
+(:func:`atomic_output_dir`), so an interrupted or failed write never leaves a folder that looks
+like a finished dataset. Writers copy images from the source root and never move or edit them.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import os
+import shutil
+import tempfile
+from collections.abc import Iterable, Iterator
+from pathlib import Path, PurePosixPath
+
+IMAGE_EXTS = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp")
+SPLIT_NAMES = ("train", "valid")
+
+
+def is_image(path: Path) -> bool:
+    return path.suffix.lower() in IMAGE_EXTS
+
+
+def list_images(root: Path) -> list[str]:
+    """Every image file under ``root`` (recursive, hidden folders skipped), sorted, as posix
+    paths relative to ``root``."""
+    found = []
+    for dirpath, dirnames, filenames in os.walk(root):
+        dirnames[:] = sorted(d for d in dirnames if not d.startswith("."))
+        for name in filenames:
+            if Path(name).suffix.lower() in IMAGE_EXTS:
+                found.append(Path(dirpath, name).relative_to(root).as_posix())
+    return sorted(found)
+
+
+def image_size(path: Path) -> tuple[int, int]:
+    """(width, height) from the image header; raises OSError when it cannot be read."""
+    from PIL import Image
+
+    try:
+        with Image.open(path) as im:
+            return int(im.width), int(im.height)
+    except FileNotFoundError:
+        raise
+    except Exception as exc:  # PIL raises several types for corrupt files
+        raise OSError(f"{path}: not a readable image ({exc})") from None
+
+
+def file_hash(path: Path) -> str:
+    """SHA-1 of a file's bytes (duplicate-image detection)."""
+    h = hashlib.sha1()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def relative_inside(root: Path, path: Path) -> str | None:
+    """``path`` relative to ``root`` as posix, or None when it lies outside ``root``."""
+    try:
+        return Path(os.path.abspath(path)).relative_to(os.path.abspath(root)).as_posix()
+    except ValueError:
+        return None
+
+
+def safe_relpath(image: str) -> PurePosixPath:
+    """Check that a dataset image path is relative and stays inside the root."""
+    p = PurePosixPath(image)
+    if p.is_absolute() or ".." in p.parts or not p.parts:
+        raise ValueError(f"image path {image!r} must be relative to the dataset root")
+    return p
+
+
+def copy_images(images: Iterable[str], src_root: Path, dst_root: Path) -> None:
+    """Copy each image from ``src_root`` to the same relative path under ``dst_root``; nothing
+    is copied when both roots are the same folder (images already in place)."""
+    if os.path.abspath(src_root) == os.path.abspath(dst_root):
+        return
+    for image in images:
+        rel = safe_relpath(image)
+        dst = dst_root / rel
+        dst.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(src_root / rel, dst)
+
+
+def write_split_lists(splits: dict[str, tuple[str, ...]], dst_root: Path) -> list[Path]:
+    """``train.txt`` / ``valid.txt`` (one image path per line, relative to the root)."""
+    written = []
+    for name, images in splits.items():
+        path = dst_root / f"{name}.txt"
+        path.write_text("".join(f"{p}\n" for p in images))
+        written.append(path)
+    return written
+
+
+def read_split_list(path: Path, root: Path) -> list[tuple[int, str]]:
+    """(line number, image path relative to ``root``) for each non-empty line of a list file;
+    absolute paths inside ``root`` are made relative, others are kept as given."""
+    entries = []
+    for lineno, line in enumerate(path.read_text().splitlines(), start=1):
+        text = line.strip()
+        if not text or text.startswith("#"):
+            continue
+        p = Path(text)
+        if p.is_absolute():
+            rel = relative_inside(root, p)
+            entries.append((lineno, rel if rel is not None else text))
+        else:
+            entries.append((lineno, PurePosixPath(text.replace("\\", "/")).as_posix()))
+    return entries
+
+
+@contextlib.contextmanager
+def atomic_output_dir(dst: Path, *, overwrite: bool = False) -> Iterator[Path]:
+    """Yield a temporary folder beside ``dst``; on success rename it to ``dst``.
+
+    ``dst`` must not exist (or, with ``overwrite``, is replaced only after the new folder is
+    complete). On an exception the temporary folder is removed and ``dst`` is untouched.
+    """
+    dst = Path(dst)
+    if dst.exists() and not overwrite:
+        raise FileExistsError(f"{dst}: output folder exists; choose a new one")
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{dst.name}.partial-", dir=dst.parent))
+    try:
+        yield tmp
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    if dst.exists():
+        old = dst.with_name(f".{dst.name}.old-{os.getpid()}")
+        dst.rename(old)
+        tmp.rename(dst)
+        shutil.rmtree(old, ignore_errors=True)
+    else:
+        tmp.rename(dst)

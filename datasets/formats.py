@@ -1,0 +1,158 @@
+"""Read and write a :class:`DetectionSet` in any supported format: ``yolo``, ``labelme``, ``coco``.
+
+:func:`read_dataset` refuses a dataset with errors (raising :class:`DatasetError` with every
+problem); :func:`load_dataset` returns what was found together with the problems, for the
+checker. :func:`write_dataset` writes into a new folder, copying the images there (the source
+is never moved or edited) and renaming the folder into place only when complete, or, when the
+destination is the dataset's own root (images already saved there, as the simulator's
+synthetic-data writer does), writes only the annotation files beside them.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Callable
+from pathlib import Path
+from typing import Literal
+
+from strawpick.datasets import coco, labelme, yolo
+from strawpick.datasets.files import (
+    atomic_output_dir,
+    copy_images,
+    read_split_list,
+    write_split_lists,
+)
+from strawpick.datasets.types import DatasetError, DetectionSet, Issue, Loaded
+from strawpick.datasets.validate import box_issues
+
+Format = Literal["yolo", "labelme", "coco"]
+FORMATS: tuple[str, ...] = ("yolo", "labelme", "coco")
+_LOADERS: dict[str, Callable[[Path], Loaded]] = {
+    "yolo": yolo.load,
+    "labelme": labelme.load,
+    "coco": coco.load,
+}
+_WRITERS: dict[str, Callable[[DetectionSet, Path], None]] = {
+    "yolo": yolo.write,
+    "labelme": labelme.write,
+    "coco": coco.write,
+}
+
+
+def detect_format(path: str | Path) -> str:
+    """Guess the format of a dataset folder (or file) from its files."""
+    path = Path(path)
+    if path.is_file():
+        if path.suffix == ".data":
+            return "yolo"
+        if path.suffix == ".json":
+            return "coco"
+    if not path.is_dir():
+        raise FileNotFoundError(f"{path}: no such dataset folder")
+    if (path / "obj.data").is_file() or (path / "obj.names").is_file():
+        return "yolo"
+    try:
+        coco.find_annotations(path)
+        return "coco"
+    except FileNotFoundError:
+        pass
+    for json_file in sorted(path.rglob("*.json"))[:20]:
+        try:
+            if "shapes" in json.loads(json_file.read_text()):
+                return "labelme"
+        except (ValueError, UnicodeDecodeError):
+            continue
+    raise ValueError(
+        f"{path}: cannot tell the dataset format (no obj.data/obj.names, no COCO "
+        "annotations.json, no labelme JSON); pass --format"
+    )
+
+
+def _check_format(fmt: str) -> str:
+    if fmt not in FORMATS:
+        raise ValueError(f"unknown dataset format {fmt!r} (one of {', '.join(FORMATS)})")
+    return fmt
+
+
+def _with_split_lists(loaded: Loaded) -> Loaded:
+    """labelme / COCO: the splits from ``train.txt`` / ``valid.txt`` at the root, if any."""
+    ds = loaded.dataset
+    known = {s.image for s in ds.samples}
+    splits, issues = {}, list(loaded.issues)
+    for name in ("train", "valid"):
+        path = ds.root / f"{name}.txt"
+        if not path.is_file():
+            continue
+        entries = read_split_list(path, ds.root)
+        for lineno, image in entries:
+            if image not in known:
+                msg = f"{image} is not an annotated image of the dataset"
+                issues.append(Issue("error", path.name, f"line {lineno}", msg, "missing-image"))
+        splits[name] = tuple(dict.fromkeys(p for _, p in entries if p in known))
+    if not splits:
+        return loaded
+    new = DetectionSet(ds.root, ds.class_names, ds.samples, splits)
+    return Loaded(new, tuple(issues), loaded.box_where, loaded.label_files, loaded.fmt)
+
+
+def load_dataset(path: str | Path, fmt: str | None = None) -> Loaded:
+    """The dataset at ``path`` with every structural and box problem found (never raises for a
+    problem in the data; raises FileNotFoundError when there is no dataset)."""
+    path = Path(path)
+    fmt = _check_format(fmt or detect_format(path))
+    if not path.exists():
+        raise FileNotFoundError(f"{path}: no such dataset folder")
+    loaded = _LOADERS[fmt](path)
+    if fmt != "yolo":
+        loaded = _with_split_lists(loaded)
+    issues = (*loaded.issues, *box_issues(loaded))
+    return Loaded(loaded.dataset, issues, loaded.box_where, loaded.label_files, fmt)
+
+
+def read_dataset(path: str | Path, fmt: str | None = None) -> DetectionSet:
+    """Read a dataset; raise :class:`DatasetError` listing every error when there is any.
+
+    Warnings (an image without a label file, a labelme point shape) and counts (empty label
+    files) do not stop the read; ``strawpick data check`` prints them.
+    """
+    loaded = load_dataset(path, fmt)
+    if any(i.severity == "error" for i in loaded.issues):
+        raise DatasetError(str(path), loaded.issues)
+    return loaded.dataset
+
+
+def _write_into(ds: DetectionSet, out: Path, fmt: str) -> None:
+    _WRITERS[fmt](ds, out)
+    if ds.splits and fmt != "yolo":
+        write_split_lists(dict(ds.splits), out)
+
+
+def write_dataset(ds: DetectionSet, dst: str | Path, fmt: str, *, overwrite: bool = False) -> Path:
+    """Write ``ds`` as ``fmt`` into ``dst`` and return ``dst``.
+
+    ``dst`` equal to ``ds.root``: the annotation files are written beside the images already
+    there. Otherwise ``dst`` must not exist (or be empty; ``overwrite`` replaces it): the images
+    are copied and the folder appears only when it is complete.
+    """
+    fmt = _check_format(fmt)
+    dst = Path(dst)
+    if os.path.abspath(dst) == os.path.abspath(ds.root):
+        missing = [s.image for s in ds.samples if not (dst / s.image).is_file()]
+        if missing:
+            raise FileNotFoundError(f"{dst}: image {missing[0]} is not in the dataset folder")
+        _write_into(ds, dst, fmt)
+        return dst
+    if dst.exists() and any(dst.iterdir()) and not overwrite:
+        raise FileExistsError(f"{dst}: output folder exists and is not empty; choose a new one")
+    with atomic_output_dir(dst, overwrite=dst.exists()) as tmp:
+        copy_images((s.image for s in ds.samples), ds.root, tmp)
+        _write_into(DetectionSet(tmp, ds.class_names, ds.samples, ds.splits), tmp, fmt)
+    return dst
+
+
+def convert(src: str | Path, dst: str | Path, src_fmt: str | None, dst_fmt: str) -> DetectionSet:
+    """Read ``src`` (refusing a dataset with errors) and write it to ``dst`` as ``dst_fmt``."""
+    ds = read_dataset(src, src_fmt)
+    write_dataset(ds, dst, dst_fmt)
+    return DetectionSet(Path(dst), ds.class_names, ds.samples, ds.splits)

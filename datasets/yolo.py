@@ -1,0 +1,228 @@
+"""YOLO / darknet txt datasets: images, one label file per image, ``obj.names``, ``obj.data`` and
+the ``train.txt`` / ``valid.txt`` image lists, laid out as darknet (AlexeyAB) reads them.
+
+A label file holds one line per box, ``class cx cy w h``, the box centre and size normalised to
+the image size. darknet finds an image's label file by replacing ``/JPEGImages/`` with
+``/labels/`` (and ``/images/train2017/``, ``/images/val2017/`` with their ``labels`` twins) and the
+extension with ``.txt``: in the usual layout the ``.txt`` sits beside the image. The reader also
+accepts the ``images/`` -> ``labels/`` layout of other YOLO tools. Paths in ``obj.data`` and the
+lists are relative to the dataset root (run darknet from there) or absolute.
+Per-box metadata, which darknet has no place for, goes to a ``box_meta.json`` sidecar.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path, PurePosixPath
+
+import numpy as np
+
+from strawpick.datasets.files import image_size, list_images, read_split_list
+from strawpick.datasets.types import DetectionSet, Issue, Loaded, Sample
+
+META_FILE = "box_meta.json"
+RESERVED = {"obj.names", "obj.data", "train.txt", "valid.txt", "test.txt", "classes.txt"}
+_DARKNET_SWAPS = (
+    ("/images/train2017/", "/labels/train2017/"),
+    ("/images/val2017/", "/labels/val2017/"),
+    ("/JPEGImages/", "/labels/"),
+)
+
+
+def label_path(image: str) -> str:
+    """darknet's label file for an image path (posix, relative): replace_image_to_label."""
+    p = "/" + image
+    for old, new in _DARKNET_SWAPS:
+        p = p.replace(old, new)
+    return str(PurePosixPath(p[1:]).with_suffix(".txt"))
+
+
+def _alt_label_path(image: str) -> str:
+    parts = list(PurePosixPath(image).with_suffix(".txt").parts)
+    if "images" in parts:
+        parts[len(parts) - 1 - parts[::-1].index("images")] = "labels"
+    return "/".join(parts)
+
+
+def read_data_file(path: Path) -> dict[str, str]:
+    """``key = value`` lines of a darknet ``.data`` file."""
+    options = {}
+    for line in path.read_text().splitlines():
+        text = line.split("#", 1)[0].strip()
+        if "=" in text:
+            key, value = text.split("=", 1)
+            options[key.strip()] = value.strip()
+    return options
+
+
+def _class_names(root: Path, data: dict[str, str], issues: list[Issue]) -> tuple[str, ...]:
+    candidates = [data["names"]] if "names" in data else ["obj.names", "classes.txt"]
+    for name in candidates:
+        path = Path(name) if Path(name).is_absolute() else root / name
+        if path.is_file():
+            names = tuple(s.strip() for s in path.read_text().splitlines() if s.strip())
+            if "classes" in data and data["classes"].strip() != str(len(names)):
+                issues.append(
+                    Issue(
+                        "error",
+                        "obj.data",
+                        "classes",
+                        f"classes = {data['classes']} but {name} lists {len(names)} names",
+                        "class-count",
+                    )
+                )
+            return names
+    issues.append(Issue("error", candidates[0], "", "class names file not found", "no-names"))
+    return ()
+
+
+def _image_list(root: Path, data: dict[str, str]) -> tuple[list[tuple[str, str, str]], dict]:
+    """[(image, list file, line)] and splits; all images under the root when there is no list."""
+    entries: list[tuple[str, str, str]] = []
+    splits: dict[str, tuple[str, ...]] = {}
+    for split in ("train", "valid"):
+        name = data.get(split, f"{split}.txt")
+        path = Path(name) if Path(name).is_absolute() else root / name
+        if not path.is_file() or (split == "valid" and data.get("valid") == data.get("train")):
+            continue
+        listed = read_split_list(path, root)
+        splits[split] = tuple(dict.fromkeys(p for _, p in listed))
+        entries += [(p, path.name, f"line {n}") for n, p in listed]
+    if not entries:
+        entries = [(p, "", "") for p in list_images(root)]
+    unique = list({e[0]: e for e in reversed(entries)}.values())[::-1]
+    return unique, splits
+
+
+def _parse_label(
+    text: str, file: str, n_classes: int, width: int, height: int, issues: list[Issue]
+) -> tuple[list[list[float]], list[int], list[tuple[str, str]]]:
+    boxes, classes, where = [], [], []
+    for lineno, line in enumerate(text.splitlines(), start=1):
+        fields = line.split()
+        if not fields:
+            continue
+        loc = f"line {lineno}"
+        try:
+            if len(fields) != 5:
+                raise ValueError(f"expected 'class cx cy w h', got {len(fields)} fields")
+            cls = int(fields[0])
+            cx, cy, w, h = (float(v) for v in fields[1:])
+        except ValueError as exc:
+            issues.append(Issue("error", file, loc, f"{exc}: {line.strip()!r}", "bad-line"))
+            continue
+        if not 0 <= cls < n_classes:
+            msg = f"unknown class {cls} (the names file has {n_classes})"
+            issues.append(Issue("error", file, loc, msg, "unknown-class"))
+            continue
+        boxes.append(
+            [
+                (cx - w / 2) * width,
+                (cy - h / 2) * height,
+                (cx + w / 2) * width,
+                (cy + h / 2) * height,
+            ]
+        )
+        classes.append(cls)
+        where.append((file, loc))
+    return boxes, classes, where
+
+
+def load(path: Path) -> Loaded:
+    """Read a YOLO/darknet dataset (its root folder or its ``.data`` file), reporting problems."""
+    path = Path(path)
+    root = path.parent if path.is_file() else path
+    data_file = path if path.is_file() else root / "obj.data"
+    data = read_data_file(data_file) if data_file.is_file() else {}
+    issues: list[Issue] = []
+    names = _class_names(root, data, issues)
+    entries, splits = _image_list(root, data)
+    meta_all = json.loads((root / META_FILE).read_text()) if (root / META_FILE).is_file() else {}
+    samples, box_where, label_files = [], {}, {}
+    for image, list_file, loc in entries:
+        try:
+            width, height = image_size(root / image)
+        except FileNotFoundError:
+            issues.append(
+                Issue("error", list_file or image, loc, f"missing image {image}", "missing-image")
+            )
+            continue
+        except OSError as exc:
+            issues.append(Issue("error", image, "", str(exc), "unreadable-image"))
+            continue
+        label = next(
+            (p for p in (label_path(image), _alt_label_path(image)) if (root / p).is_file()), None
+        )
+        boxes: list = []
+        classes: list = []
+        where: list = []
+        if label is None:
+            msg = f"no label file {label_path(image)} (trained as background)"
+            issues.append(Issue("warning", image, "", msg, "no-label"))
+        else:
+            text = (root / label).read_text()
+            label_files[image] = label
+            if not text.strip():
+                issues.append(Issue("info", label, "", "empty label file", "empty-label"))
+            boxes, classes, where = _parse_label(text, label, len(names), width, height, issues)
+        meta = tuple(meta_all.get(image, ()))
+        if meta and len(meta) != len(boxes):
+            msg = f"{image}: {len(meta)} entries for {len(boxes)} boxes"
+            issues.append(Issue("error", META_FILE, image, msg, "bad-meta"))
+            meta = ()
+        samples.append(Sample(image, width, height, np.array(boxes), np.array(classes), meta))
+        box_where[image] = tuple(where)
+    issues += _orphan_labels(root, {s.image for s in samples}, set(label_files.values()), data)
+    kept = {s.image for s in samples}
+    splits = {k: tuple(p for p in v if p in kept) for k, v in splits.items()}
+    ds = DetectionSet(root, names, tuple(samples), splits)
+    return Loaded(ds, tuple(issues), box_where, label_files, "yolo")
+
+
+def _orphan_labels(root: Path, images: set[str], used: set[str], data: dict) -> list[Issue]:
+    """Label files whose image does not exist, and images on disk missing from the lists."""
+    issues = []
+    reserved = RESERVED | {Path(v).name for v in data.values()}
+    on_disk = set(list_images(root))
+    stems = {str(PurePosixPath(p).with_suffix("")) for p in on_disk}
+    for txt in sorted(root.rglob("*.txt")):
+        rel = txt.relative_to(root).as_posix()
+        if rel in used or (txt.parent == root and txt.name in reserved):
+            continue
+        stem = str(PurePosixPath(rel).with_suffix(""))
+        candidates = {stem, stem.replace("labels", "images"), stem.replace("labels", "JPEGImages")}
+        if not candidates & stems:
+            issues.append(Issue("error", rel, "", "label file without an image", "orphan-label"))
+    for image in sorted(on_disk - images):
+        msg = "image not listed in train.txt / valid.txt"
+        issues.append(Issue("warning", image, "", msg, "unlisted-image"))
+    return issues
+
+
+def write(ds: DetectionSet, out: Path) -> None:
+    """Write the label files, names, data file, lists and metadata sidecar under ``out``, where
+    the images already are (at their relative paths)."""
+    out = Path(out)
+    meta = {}
+    for s in ds.samples:
+        lines = []
+        for (x1, y1, x2, y2), cls in zip(s.boxes_xyxy, s.classes, strict=True):
+            cx, cy = (x1 + x2) / 2 / s.width, (y1 + y2) / 2 / s.height
+            w, h = (x2 - x1) / s.width, (y2 - y1) / s.height
+            lines.append(f"{int(cls)} {cx:.6f} {cy:.6f} {w:.6f} {h:.6f}\n")
+        target = out / label_path(s.image)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        target.write_text("".join(lines))
+        if any(s.box_meta):
+            meta[s.image] = [dict(m) for m in s.box_meta]
+    (out / "obj.names").write_text("".join(f"{n}\n" for n in ds.class_names))
+    splits = dict(ds.splits) or {"train": tuple(s.image for s in ds.samples)}
+    for name, images in splits.items():
+        (out / f"{name}.txt").write_text("".join(f"{p}\n" for p in images))
+    valid = "valid.txt" if "valid" in splits else "train.txt"
+    (out / "obj.data").write_text(
+        f"classes = {len(ds.class_names)}\ntrain = train.txt\nvalid = {valid}\n"
+        "names = obj.names\nbackup = backup/\n"
+    )
+    if meta:
+        (out / META_FILE).write_text(json.dumps(meta, indent=1))
