@@ -1,0 +1,171 @@
+"""The self-description stored inside every strawpick ONNX file (``metadata_props``).
+
+An exported model carries what the runtime needs to use it: the input size and how images are
+brought to it (letterbox or plain resize, scaling and normalisation), the class names, whether the
+outputs are the raw ``[yolo]`` heads or decoded boxes, each head's anchors, stride, scale_x_y
+and coordinate mode, and where it came from (model version, a hash of the training config, the
+strawpick version, the opset). Each field is one ``metadata_props`` entry named
+``strawpick.<field>`` whose value is JSON, so the file stays readable with ``onnx`` or Netron.
+
+The writer (``strawpick.export``) calls :meth:`ModelMeta.to_props`; the runtime reads the map
+back from ONNX Runtime's ``custom_metadata_map`` through :func:`read_meta`, with no ``onnx``
+package needed on the robot.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+PREFIX = "strawpick."
+META_FORMAT_VERSION = 1
+
+
+class MetadataError(ValueError):
+    """A model file whose strawpick metadata is missing or malformed (the message names it)."""
+
+
+@dataclass(frozen=True)
+class HeadMeta:
+    """One ``[yolo]`` head as exported.
+
+    anchors: its masked anchors ((w, h), ...) in network-input pixels. stride: input pixels per
+    grid cell. scale_x_y: darknet's grid sensitivity. new_coords: darknet's scaled-YOLOv4 mode
+    (logistic on w, h and (2 s)^2 anchor scaling) when 1.
+    """
+
+    anchors: tuple[tuple[float, float], ...]
+    stride: int
+    scale_x_y: float = 1.0
+    new_coords: int = 0
+
+    def __post_init__(self) -> None:
+        if not self.anchors or any(len(a) != 2 or min(a) <= 0 for a in self.anchors):
+            raise MetadataError(
+                f"HeadMeta.anchors: expected positive (w, h) pairs, got {self.anchors}"
+            )
+        if self.stride <= 0:
+            raise MetadataError(f"HeadMeta.stride: expected > 0, got {self.stride}")
+
+
+@dataclass(frozen=True)
+class ModelMeta:
+    """What a strawpick ONNX model says about itself.
+
+    kind: "detector" or "descriptor". input_width / input_height: the network input in pixels.
+    resize: "letterbox" (aspect kept, grey padding) or "resize" (stretched, darknet's default).
+    input_scale / input_mean / input_std: pixel -> input value as ``(p * scale - mean) / std``
+    per RGB channel. output: "raw" (one (B, A, 5+C, H, W) tensor per head), "decoded"
+    (boxes (B, N, 4) xyxy input pixels and scores (B, N, C)) or "features" (descriptor).
+    """
+
+    kind: Literal["detector", "descriptor"]
+    input_width: int
+    input_height: int
+    output: Literal["raw", "decoded", "features"]
+    class_names: tuple[str, ...] = ()
+    resize: Literal["letterbox", "resize"] = "letterbox"
+    input_scale: float = 1.0 / 255.0
+    input_mean: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    input_std: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    heads: tuple[HeadMeta, ...] = ()
+    feature_dim: int = 0
+    dynamic_batch: bool = False
+    batch_size: int = 1
+    opset: int = 17
+    model_version: str = "0"
+    train_config_hash: str = ""
+    strawpick_version: str = ""
+    precision: Literal["fp32", "fp16", "int8"] = "fp32"
+    format_version: int = META_FORMAT_VERSION
+
+    def __post_init__(self) -> None:
+        if self.input_width <= 0 or self.input_height <= 0:
+            raise MetadataError(
+                "ModelMeta: input size must be positive, got "
+                f"{self.input_width}x{self.input_height}"
+            )
+        if self.kind == "detector":
+            if not self.class_names:
+                raise MetadataError("ModelMeta.class_names: a detector needs class names")
+            if self.output == "raw" and not self.heads:
+                raise MetadataError("ModelMeta.heads: a raw-output detector needs its heads")
+        if self.kind == "descriptor" and self.feature_dim <= 0:
+            raise MetadataError(f"ModelMeta.feature_dim: expected > 0, got {self.feature_dim}")
+        if self.format_version != META_FORMAT_VERSION:
+            raise MetadataError(
+                f"ModelMeta.format_version: this strawpick reads version {META_FORMAT_VERSION}, "
+                f"the model has {self.format_version}"
+            )
+
+    @property
+    def num_classes(self) -> int:
+        return len(self.class_names)
+
+    def to_props(self) -> dict[str, str]:
+        """``{"strawpick.<field>": JSON}`` for the ONNX file's ``metadata_props``."""
+        plain = dataclasses.asdict(self)
+        return {PREFIX + k: json.dumps(v, sort_keys=True) for k, v in plain.items()}
+
+    @staticmethod
+    def from_props(props: Mapping[str, str], source: str = "<model>") -> ModelMeta:
+        """Inverse of :meth:`to_props`; keys without the ``strawpick.`` prefix are ignored."""
+        fields = {f.name for f in dataclasses.fields(ModelMeta)}
+        values: dict[str, Any] = {}
+        for key, raw in props.items():
+            if not key.startswith(PREFIX):
+                continue
+            name = key[len(PREFIX) :]
+            if name not in fields:
+                raise MetadataError(f"{source}: unknown metadata key {key!r}")
+            try:
+                values[name] = json.loads(raw)
+            except json.JSONDecodeError as exc:
+                raise MetadataError(f"{source}: metadata {key!r} is not JSON: {exc}") from None
+        for required in ("kind", "input_width", "input_height", "output"):
+            if required not in values:
+                raise MetadataError(
+                    f"{source}: no {PREFIX}{required} in the model metadata "
+                    "(not exported by strawpick export onnx?)"
+                )
+        return _build(values, source)
+
+
+def _build(values: dict[str, Any], source: str) -> ModelMeta:
+    try:
+        heads = tuple(
+            HeadMeta(
+                anchors=tuple((float(w), float(h)) for w, h in head["anchors"]),
+                stride=int(head["stride"]),
+                scale_x_y=float(head.get("scale_x_y", 1.0)),
+                new_coords=int(head.get("new_coords", 0)),
+            )
+            for head in values.pop("heads", [])
+        )
+        for key in ("class_names", "input_mean", "input_std"):
+            if key in values:
+                values[key] = tuple(values[key])
+        return ModelMeta(heads=heads, **values)
+    except MetadataError as exc:
+        raise MetadataError(f"{source}: {exc}") from None
+    except (TypeError, KeyError, ValueError) as exc:
+        raise MetadataError(f"{source}: malformed strawpick metadata: {exc}") from None
+
+
+def read_meta(model: str | Path | Any) -> ModelMeta:
+    """The metadata of an ONNX file path or of an ``onnxruntime.InferenceSession``."""
+    if isinstance(model, str | Path):
+        import onnxruntime as ort
+
+        options = ort.SessionOptions()
+        options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_DISABLE_ALL
+        session = ort.InferenceSession(str(model), options, providers=["CPUExecutionProvider"])
+        source = str(model)
+    else:
+        session, source = model, "<session>"
+    props = session.get_modelmeta().custom_metadata_map
+    return ModelMeta.from_props(props, source)
