@@ -1,0 +1,462 @@
+"""darknet cfg files, parsed the way darknet reads them, into typed blocks.
+
+Grammar (darknet's ``read_cfg``): every line has *all* its whitespace removed first; a line
+that is then empty or starts with ``#`` or ``;`` is a comment; ``[type]`` opens a section;
+anything else is ``key=value`` inside the current section. Lists are comma separated.
+Sections repeat freely; the first one must be ``[net]`` (or ``[network]``) and the others are
+the layers, indexed from 0 in file order.
+
+Where darknet is lenient this parser is strict, because a silently ignored option is the bug
+that other ports ship: an option this project does not implement, a layer type it does not
+implement, a duplicated key, a malformed number or an out-of-range route are errors of type
+:class:`CfgError` naming the file, the line and the key. A ``#`` inside a value starts a
+comment (darknet's ``atoi``/``atof`` stop there too).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+ACTIVATIONS = ("linear", "leaky", "mish", "logistic")
+IOU_LOSSES = ("mse", "iou", "giou", "diou", "ciou")
+NMS_KINDS = ("default", "greedynms", "diounms")
+POLICIES = ("constant", "steps")
+SECTION_ALIASES = {
+    "net": "net",
+    "network": "net",
+    "convolutional": "convolutional",
+    "conv": "convolutional",
+    "maxpool": "maxpool",
+    "max": "maxpool",
+    "route": "route",
+    "shortcut": "shortcut",
+    "upsample": "upsample",
+    "yolo": "yolo",
+}
+
+
+class CfgError(ValueError):
+    """A cfg that cannot be accepted; the message starts with ``file:line:``."""
+
+
+@dataclass(frozen=True)
+class Option:
+    key: str
+    value: str
+    line: int
+
+
+@dataclass(frozen=True)
+class Section:
+    """One ``[type]`` section as read: its type, its line and its options in file order."""
+
+    kind: str
+    line: int
+    options: tuple[Option, ...]
+
+
+def read_sections(text: str, source: str = "<cfg>") -> list[Section]:
+    """Split cfg text into sections (darknet's ``read_cfg`` and ``read_option``)."""
+    sections: list[Section] = []
+    kind, start, options = "", 0, list[Option]()
+    for number, raw in enumerate(text.splitlines(), start=1):
+        line = "".join(raw.split())
+        if not line or line[0] in "#;":
+            continue
+        if line[0] == "[":
+            if not line.endswith("]"):
+                raise CfgError(f"{source}:{number}: unterminated section header {raw.strip()!r}")
+            if kind:
+                sections.append(Section(kind, start, tuple(options)))
+            kind, start, options = line[1:-1], number, []
+            continue
+        if not kind:
+            raise CfgError(f"{source}:{number}: option {raw.strip()!r} before any [section]")
+        key, sep, value = line.partition("=")
+        value = value.split("#", 1)[0]
+        if not sep or not key or not value:
+            raise CfgError(f"{source}:{number}: expected key=value, got {raw.strip()!r}")
+        if any(o.key == key for o in options):
+            raise CfgError(f"{source}:{number}: [{kind}] key {key!r} given twice")
+        options.append(Option(key, value, number))
+    if kind:
+        sections.append(Section(kind, start, tuple(options)))
+    return sections
+
+
+class OptionReader:
+    """Typed access to one section's options; :meth:`finish` refuses any option left unread."""
+
+    def __init__(self, section: Section, source: str) -> None:
+        self.section = section
+        self.source = source
+        self._options = {o.key: o for o in section.options}
+        self._used: set[str] = set()
+
+    def error(self, message: str, key: str | None = None) -> CfgError:
+        line = self._options[key].line if key in self._options else self.section.line
+        where = f"[{self.section.kind}]" + (f" key {key!r}" if key else "")
+        return CfgError(f"{self.source}:{line}: {where}: {message}")
+
+    def has(self, key: str) -> bool:
+        return key in self._options
+
+    def _get(self, key: str, convert: Callable[[str], object], default: object) -> object:
+        self._used.add(key)
+        if key not in self._options:
+            return default
+        value = self._options[key].value
+        try:
+            return convert(value)
+        except ValueError:
+            raise self.error(f"cannot read {value!r} as {convert.__name__}", key) from None
+
+    def get_int(self, key: str, default: int) -> int:
+        return int(self._get(key, int, default))  # type: ignore[call-overload]
+
+    def get_float(self, key: str, default: float) -> float:
+        return float(self._get(key, float, default))  # type: ignore[arg-type]
+
+    def get_str(self, key: str, default: str, choices: Sequence[str]) -> str:
+        value = str(self._get(key, str, default))
+        if value not in choices:
+            raise self.error(f"{value!r} is not one of {', '.join(choices)}", key)
+        return value
+
+    def get_ints(self, key: str, default: tuple[int, ...]) -> tuple[int, ...]:
+        return tuple(self._get(key, _int_list, default))  # type: ignore[call-overload]
+
+    def get_floats(self, key: str, default: tuple[float, ...]) -> tuple[float, ...]:
+        return tuple(self._get(key, _float_list, default))  # type: ignore[call-overload]
+
+    def finish(self) -> None:
+        for option in self.section.options:
+            if option.key not in self._used:
+                raise CfgError(
+                    f"{self.source}:{option.line}: [{self.section.kind}] option "
+                    f"{option.key!r} is not implemented by strawpick"
+                )
+
+
+def _int_list(value: str) -> tuple[int, ...]:
+    return tuple(int(v) for v in value.split(","))
+
+
+def _float_list(value: str) -> tuple[float, ...]:
+    return tuple(float(v) for v in value.split(","))
+
+
+_int_list.__name__ = "comma-separated integers"
+_float_list.__name__ = "comma-separated numbers"
+
+
+# --- typed blocks ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class NetOptions:
+    """The ``[net]`` section: input size and the training settings darknet reads from it."""
+
+    line: int
+    width: int
+    height: int
+    channels: int
+    batch: int = 1
+    subdivisions: int = 1
+    learning_rate: float = 0.001
+    momentum: float = 0.9
+    decay: float = 0.0001
+    burn_in: int = 0
+    power: float = 4.0
+    max_batches: int = 0
+    policy: str = "constant"
+    steps: tuple[int, ...] = ()
+    scales: tuple[float, ...] = ()
+    angle: float = 0.0
+    saturation: float = 1.0
+    exposure: float = 1.0
+    hue: float = 0.0
+    flip: int = 1
+    mosaic: int = 0
+    letter_box: int = 0
+    ema_alpha: float = 0.0
+
+
+@dataclass(frozen=True)
+class ConvolutionalBlock:
+    index: int
+    line: int
+    filters: int = 1
+    size: int = 1
+    stride: int = 1
+    pad: int = 0
+    padding: int = 0
+    groups: int = 1
+    batch_normalize: int = 0
+    activation: str = "logistic"
+
+    @property
+    def padding_px(self) -> int:
+        """Pixels of zero padding on each side (``pad=1`` means ``size // 2``)."""
+        return self.size // 2 if self.pad else self.padding
+
+
+@dataclass(frozen=True)
+class MaxpoolBlock:
+    index: int
+    line: int
+    size: int
+    stride: int
+    padding: int  # total padding, darknet default size - 1, split floor left / ceil right
+
+
+@dataclass(frozen=True)
+class RouteBlock:
+    index: int
+    line: int
+    layers: tuple[int, ...]  # absolute layer indices
+    groups: int = 1
+    group_id: int = 0
+
+
+@dataclass(frozen=True)
+class ShortcutBlock:
+    index: int
+    line: int
+    from_: tuple[int, ...]  # absolute layer indices added to the previous layer's output
+    activation: str = "linear"
+
+
+@dataclass(frozen=True)
+class UpsampleBlock:
+    index: int
+    line: int
+    stride: int = 2
+
+
+@dataclass(frozen=True)
+class YoloBlock:
+    index: int
+    line: int
+    mask: tuple[int, ...]
+    anchors: tuple[tuple[float, float], ...]  # all anchors, (w, h) pixels at network size
+    classes: int = 20
+    num: int = 1
+    jitter: float = 0.2
+    ignore_thresh: float = 0.5
+    truth_thresh: float = 1.0
+    iou_thresh: float = 1.0
+    scale_x_y: float = 1.0
+    iou_normalizer: float = 0.75
+    obj_normalizer: float = 1.0
+    cls_normalizer: float = 1.0
+    iou_loss: str = "mse"
+    max_delta: float = math.inf
+    label_smooth_eps: float = 0.0
+    objectness_smooth: int = 0
+    new_coords: int = 0
+    nms_kind: str = "default"
+    beta_nms: float = 0.6
+    random: float = 0.0
+    resize: float = 1.0
+
+
+Block = ConvolutionalBlock | MaxpoolBlock | RouteBlock | ShortcutBlock | UpsampleBlock | YoloBlock
+
+
+@dataclass(frozen=True)
+class DarknetCfg:
+    """A parsed cfg: its source, its text, the ``[net]`` options and the layers in order."""
+
+    source: str
+    text: str
+    net: NetOptions
+    layers: tuple[Block, ...] = field(repr=False)
+
+    @property
+    def yolo_layers(self) -> tuple[YoloBlock, ...]:
+        return tuple(b for b in self.layers if isinstance(b, YoloBlock))
+
+
+# --- section parsers ------------------------------------------------------------------------
+
+
+def _positive(r: OptionReader, key: str, value: int) -> int:
+    if value < 1:
+        raise r.error(f"must be >= 1, got {value}", key)
+    return value
+
+
+def parse_net(r: OptionReader) -> NetOptions:
+    for key in ("width", "height", "channels"):
+        if not r.has(key):
+            raise r.error(f"{key}= is required")
+    net = NetOptions(
+        line=r.section.line,
+        width=_positive(r, "width", r.get_int("width", 0)),
+        height=_positive(r, "height", r.get_int("height", 0)),
+        channels=_positive(r, "channels", r.get_int("channels", 0)),
+        batch=_positive(r, "batch", r.get_int("batch", 1)),
+        subdivisions=_positive(r, "subdivisions", r.get_int("subdivisions", 1)),
+        learning_rate=r.get_float("learning_rate", 0.001),
+        momentum=r.get_float("momentum", 0.9),
+        decay=r.get_float("decay", 0.0001),
+        burn_in=r.get_int("burn_in", 0),
+        power=r.get_float("power", 4.0),
+        max_batches=r.get_int("max_batches", 0),
+        policy=r.get_str("policy", "constant", POLICIES),
+        steps=r.get_ints("steps", ()),
+        scales=r.get_floats("scales", ()),
+        angle=r.get_float("angle", 0.0),
+        saturation=r.get_float("saturation", 1.0),
+        exposure=r.get_float("exposure", 1.0),
+        hue=r.get_float("hue", 0.0),
+        flip=r.get_int("flip", 1),
+        mosaic=r.get_int("mosaic", 0),
+        letter_box=r.get_int("letter_box", 0),
+        ema_alpha=r.get_float("ema_alpha", 0.0),
+    )
+    if net.policy == "steps" and (not net.steps or len(net.steps) != len(net.scales)):
+        raise r.error(f"policy=steps needs as many scales as steps, got {net.scales}", "scales")
+    return net
+
+
+def parse_convolutional(r: OptionReader, index: int) -> ConvolutionalBlock:
+    block = ConvolutionalBlock(
+        index=index,
+        line=r.section.line,
+        filters=_positive(r, "filters", r.get_int("filters", 1)),
+        size=_positive(r, "size", r.get_int("size", 1)),
+        stride=_positive(r, "stride", r.get_int("stride", 1)),
+        pad=r.get_int("pad", 0),
+        padding=r.get_int("padding", 0),
+        groups=_positive(r, "groups", r.get_int("groups", 1)),
+        batch_normalize=r.get_int("batch_normalize", 0),
+        activation=r.get_str("activation", "logistic", ACTIVATIONS),
+    )
+    if block.filters % block.groups:
+        raise r.error(f"filters={block.filters} not divisible by groups={block.groups}", "groups")
+    return block
+
+
+def parse_maxpool(r: OptionReader, index: int) -> MaxpoolBlock:
+    stride = _positive(r, "stride", r.get_int("stride", 1))
+    size = _positive(r, "size", r.get_int("size", stride))
+    return MaxpoolBlock(index, r.section.line, size, stride, r.get_int("padding", size - 1))
+
+
+def _absolute(r: OptionReader, key: str, index: int, values: tuple[int, ...]) -> tuple[int, ...]:
+    if not values:
+        raise r.error("needs at least one layer", key)
+    out = tuple(v + index if v < 0 else v for v in values)
+    for v, a in zip(values, out, strict=True):
+        if not 0 <= a < index:
+            raise r.error(f"layer {v} resolves to {a}, outside 0..{index - 1}", key)
+    return out
+
+
+def parse_route(r: OptionReader, index: int) -> RouteBlock:
+    if not r.has("layers"):
+        raise r.error("layers= is required")
+    layers = _absolute(r, "layers", index, r.get_ints("layers", ()))
+    groups = _positive(r, "groups", r.get_int("groups", 1))
+    group_id = r.get_int("group_id", 0)
+    if not 0 <= group_id < groups:
+        raise r.error(f"group_id={group_id} outside 0..{groups - 1}", "group_id")
+    return RouteBlock(index, r.section.line, layers, groups, group_id)
+
+
+def parse_shortcut(r: OptionReader, index: int) -> ShortcutBlock:
+    if not r.has("from"):
+        raise r.error("from= is required")
+    from_ = _absolute(r, "from", index, r.get_ints("from", ()))
+    return ShortcutBlock(
+        index, r.section.line, from_, r.get_str("activation", "linear", ACTIVATIONS)
+    )
+
+
+def parse_upsample(r: OptionReader, index: int) -> UpsampleBlock:
+    return UpsampleBlock(index, r.section.line, _positive(r, "stride", r.get_int("stride", 2)))
+
+
+def parse_yolo(r: OptionReader, index: int) -> YoloBlock:
+    num = _positive(r, "num", r.get_int("num", 1))
+    mask = r.get_ints("mask", tuple(range(num)))
+    flat = r.get_floats("anchors", ())
+    if len(flat) != 2 * num:
+        raise r.error(f"expected {2 * num} numbers for num={num}, got {len(flat)}", "anchors")
+    if any(not 0 <= m < num for m in mask):
+        raise r.error(f"mask {mask} has entries outside 0..{num - 1}", "mask")
+    return YoloBlock(
+        index=index,
+        line=r.section.line,
+        mask=mask,
+        anchors=tuple((flat[2 * i], flat[2 * i + 1]) for i in range(num)),
+        classes=_positive(r, "classes", r.get_int("classes", 20)),
+        num=num,
+        jitter=r.get_float("jitter", 0.2),
+        ignore_thresh=r.get_float("ignore_thresh", 0.5),
+        truth_thresh=r.get_float("truth_thresh", 1.0),
+        iou_thresh=r.get_float("iou_thresh", 1.0),
+        scale_x_y=r.get_float("scale_x_y", 1.0),
+        iou_normalizer=r.get_float("iou_normalizer", 0.75),
+        obj_normalizer=r.get_float("obj_normalizer", 1.0),
+        cls_normalizer=r.get_float("cls_normalizer", 1.0),
+        iou_loss=r.get_str("iou_loss", "mse", IOU_LOSSES),
+        max_delta=r.get_float("max_delta", math.inf),
+        label_smooth_eps=r.get_float("label_smooth_eps", 0.0),
+        objectness_smooth=r.get_int("objectness_smooth", 0),
+        new_coords=r.get_int("new_coords", 0),
+        nms_kind=r.get_str("nms_kind", "default", NMS_KINDS),
+        beta_nms=r.get_float("beta_nms", 0.6),
+        random=r.get_float("random", 0.0),
+        resize=r.get_float("resize", 1.0),
+    )
+
+
+LAYER_PARSERS: dict[str, Callable[[OptionReader, int], Block]] = {
+    "convolutional": parse_convolutional,
+    "maxpool": parse_maxpool,
+    "route": parse_route,
+    "shortcut": parse_shortcut,
+    "upsample": parse_upsample,
+    "yolo": parse_yolo,
+}
+
+
+def parse_cfg(text: str, source: str = "<cfg>") -> DarknetCfg:
+    """Parse cfg text; ``source`` names it in error messages."""
+    sections = read_sections(text, source)
+    if not sections:
+        raise CfgError(f"{source}: no sections")
+    kinds = [SECTION_ALIASES.get(s.kind) for s in sections]
+    for section, kind in zip(sections, kinds, strict=True):
+        if kind is None:
+            raise CfgError(
+                f"{source}:{section.line}: layer type [{section.kind}] is not implemented by "
+                f"strawpick (implemented: {', '.join(sorted(set(SECTION_ALIASES.values())))})"
+            )
+    if kinds[0] != "net":
+        raise CfgError(f"{source}:{sections[0].line}: the first section must be [net]")
+    reader = OptionReader(sections[0], source)
+    net = parse_net(reader)
+    reader.finish()
+    layers: list[Block] = []
+    for index, (section, kind) in enumerate(zip(sections[1:], kinds[1:], strict=True)):
+        if kind == "net":
+            raise CfgError(f"{source}:{section.line}: a second [net] section")
+        reader = OptionReader(section, source)
+        layers.append(LAYER_PARSERS[str(kind)](reader, index))
+        reader.finish()
+    if not layers:
+        raise CfgError(f"{source}: no layers after [net]")
+    return DarknetCfg(source, text, net, tuple(layers))
+
+
+def load_cfg(path: str | Path) -> DarknetCfg:
+    """Read and parse a cfg file."""
+    path = Path(path)
+    return parse_cfg(path.read_text(encoding="utf-8", errors="strict"), str(path))
