@@ -47,3 +47,54 @@ def render(spheres: list[Sphere], intr: Intrinsics = INTR, far: float = 0.0):
         color[nearer] = s.rgb
     depth = np.where(np.isfinite(depth), depth, far).astype(np.float32)
     return color, depth, np.array(boxes)
+
+
+class BlobDetector:
+    """A deterministic image-based stand-in for YOLO: red and green connected blobs -> boxes.
+
+    Class 0 (ripe) for red blobs, 1 (unripe) for green ones; score 0.9.
+    """
+
+    def __init__(self, min_area: int = 30) -> None:
+        self.min_area = min_area
+
+    def detect(self, color_rgb):
+        import cv2
+
+        from strawpick.types import Detections
+
+        boxes, classes = [], []
+        for cls, rgb in ((0, RED), (1, GREEN)):
+            mask = np.all(color_rgb == rgb, -1).astype(np.uint8)
+            n, _, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+            for x, y, w, h, area in stats[1:n]:
+                if area >= self.min_area:
+                    boxes.append([x, y, x + w, y + h])
+                    classes.append(cls)
+        boxes = np.array(boxes, np.float32).reshape(-1, 4)
+        return Detections(boxes, np.full(len(boxes), 0.9, np.float32), np.array(classes, np.int64))
+
+
+class SceneCamera:
+    """A Camera over a list of scenes (lists of spheres), depth rounded to the millimetre."""
+
+    def __init__(self, scenes, intr: Intrinsics = INTR, dt: float = 1 / 30) -> None:
+        self.scenes, self._intr, self.dt, self.index = list(scenes), intr, dt, 0
+
+    @property
+    def intrinsics(self) -> Intrinsics:
+        return self._intr
+
+    def grab(self):
+        from strawpick.runtime.camera_recording import depth_from_mm, depth_to_mm
+        from strawpick.types import RGBDFrame
+
+        color, depth, _ = render(self.scenes[self.index], self._intr)
+        frame = RGBDFrame(
+            color, depth_from_mm(depth_to_mm(depth)), self.index * self.dt, self._intr
+        )
+        self.index += 1
+        return frame
+
+    def close(self) -> None:
+        pass

@@ -1,0 +1,198 @@
+"""The perception loop: RGB-D frame -> detections -> tracks -> 3D boxes in the arm frame.
+
+One call of :meth:`PerceptionLoop.snapshot` is one round of the paper's Fig. 3 loop: grab a frame
+only now (the paper's loop grabs when the network starts a new round), detect, track the ripe
+berries with Deep SORT (appearance features of all crops of the frame in one batch), localise
+every berry by colour thresholding and mean depth, and return a :class:`Snapshot` in the arm
+frame with the time spent in each step.
+
+The target is named by track id (:meth:`set_target`). While the tracker does not report it in a
+frame, the snapshot carries its last known position with ``target_stale`` True, while the
+obstacles keep updating; a detection lying where the stale target is (within
+``target_merge_distance``) is taken for the target itself and not reported as an obstacle.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Protocol
+
+import numpy as np
+
+from strawpick import CLASS_NAMES
+from strawpick.config import check_range, spec
+from strawpick.runtime.hardware import Camera
+from strawpick.runtime.localisation import Localisation, LocalisationConfig, localise
+from strawpick.runtime.tracking.tracker import Tracker, TrackerConfig
+from strawpick.types import Berry3D, Box3D, Detections, RGBDFrame, Snapshot
+
+
+class Detector(Protocol):
+    """Anything that turns an RGB image into detections in its own pixels."""
+
+    def detect(self, color_rgb: np.ndarray) -> Detections:
+        """(H, W, 3) uint8 RGB -> Detections (xyxy pixels of this image)."""
+        ...
+
+
+class FeatureExtractor(Protocol):
+    """The appearance descriptor: one feature row per box, all boxes in one call."""
+
+    def features(self, color_rgb: np.ndarray, boxes_xyxy: np.ndarray) -> np.ndarray:
+        """(H, W, 3) uint8 RGB and (N, 4) xyxy -> (N, D) float32 features."""
+        ...
+
+
+@dataclass(frozen=True)
+class PerceptionConfig:
+    """The loop's parameters; the detector's own thresholds live with the detector."""
+
+    localisation: LocalisationConfig = field(default_factory=LocalisationConfig)
+    tracker: TrackerConfig = field(default_factory=TrackerConfig)
+    ripe_class: int = spec(0, lo=0, help="class index of ripe berries (tracked, pickable)")
+    target_merge_distance: float = spec(0.015, unit="m", lo=0.0, hi=0.2)
+
+    def __post_init__(self) -> None:
+        check_range(self)
+
+
+@dataclass(frozen=True)
+class PerceptionStep:
+    """Everything one round saw, for annotation and logging.
+
+    track_ids: (N,) int64 per detection, -1 where no confirmed track matched it.
+    """
+
+    frame: RGBDFrame
+    detections: Detections
+    track_ids: np.ndarray
+    localisation: Localisation
+    snapshot: Snapshot
+
+
+class PerceptionLoop:
+    """Implements :class:`~strawpick.runtime.hardware.PerceptionSource` on a camera.
+
+    descriptor None runs Deep SORT without appearance (every crop gets the same feature, so
+    association falls back on the Kalman gate and IoU), which the paper notes also tracks, less
+    well.
+    """
+
+    def __init__(
+        self,
+        camera: Camera,
+        detector: Detector,
+        camera_to_arm: np.ndarray,
+        config: PerceptionConfig | None = None,
+        descriptor: FeatureExtractor | None = None,
+        class_names: tuple[str, ...] = CLASS_NAMES,
+    ) -> None:
+        self.camera = camera
+        self.detector = detector
+        self.descriptor = descriptor
+        self.camera_to_arm = np.asarray(camera_to_arm, dtype=np.float64)
+        if self.camera_to_arm.shape != (4, 4):
+            raise ValueError(f"camera_to_arm: expected (4, 4), got {self.camera_to_arm.shape}")
+        self.config = config or PerceptionConfig()
+        self.class_names = class_names
+        self.tracker = Tracker(self.config.tracker)
+        self.target_id: int | None = None
+        self._last_target: Berry3D | None = None
+        self.last: PerceptionStep | None = None
+
+    def set_target(self, track_id: int | None) -> None:
+        if track_id != self.target_id:
+            self._last_target = None
+        self.target_id = track_id
+
+    def snapshot(self) -> Snapshot:
+        return self.step().snapshot
+
+    def step(self) -> PerceptionStep:
+        """One round of the loop on a freshly grabbed frame."""
+        latency: dict[str, float] = {}
+        t0 = time.perf_counter()
+        frame = self.camera.grab()
+        t1 = time.perf_counter()
+        detections = self.detector.detect(frame.color)
+        t2 = time.perf_counter()
+        features = self._features(frame, detections)
+        t3 = time.perf_counter()
+        self.tracker.predict()
+        track_ids = np.full(len(detections), -1, np.int64)
+        for out in self.tracker.update(detections, features):
+            if out.detection_index >= 0:
+                track_ids[out.detection_index] = out.track_id
+        t4 = time.perf_counter()
+        loc = localise(
+            frame.color,
+            frame.depth,
+            detections.boxes_xyxy,
+            detections.classes == self.config.ripe_class,
+            frame.intrinsics,
+            self.camera_to_arm,
+            self.config.localisation,
+        )
+        berries = self._berries(detections, track_ids, loc)
+        t5 = time.perf_counter()
+        latency.update(grab=t1 - t0, detect=t2 - t1, describe=t3 - t2, track=t4 - t3)
+        latency.update(localise=t5 - t4, total=t5 - t0)
+        snapshot = self._snapshot(frame.timestamp, berries, latency)
+        self.last = PerceptionStep(frame, detections, track_ids, loc, snapshot)
+        return self.last
+
+    def _features(self, frame: RGBDFrame, detections: Detections) -> np.ndarray:
+        """(N, D) features; only the tracked classes' crops go through the descriptor."""
+        tracked = np.isin(detections.classes, self.config.tracker.classes)
+        if self.descriptor is None:
+            return np.ones((len(detections), 1), np.float32)
+        features = None
+        if tracked.any():
+            rows = self.descriptor.features(frame.color, detections.boxes_xyxy[tracked])
+            features = np.zeros((len(detections), rows.shape[1]), np.float32)
+            features[tracked] = rows
+        return features if features is not None else np.zeros((len(detections), 1), np.float32)
+
+    def _berries(
+        self, detections: Detections, track_ids: np.ndarray, loc: Localisation
+    ) -> tuple[Berry3D, ...]:
+        berries = []
+        for i in np.flatnonzero(loc.localised):
+            cls = "ripe" if detections.classes[i] == self.config.ripe_class else "unripe"
+            tid = int(track_ids[i])
+            berries.append(
+                Berry3D(
+                    Box3D(loc.centre_arm[i], loc.size[i]),
+                    cls,
+                    float(detections.scores[i]),
+                    tid if tid >= 0 else None,
+                    detections.boxes_xyxy[i].astype(np.float64),
+                )
+            )
+        return tuple(berries)
+
+    def _snapshot(
+        self, timestamp: float, berries: tuple[Berry3D, ...], latency: dict[str, float]
+    ) -> Snapshot:
+        target = None
+        if self.target_id is not None:
+            target = next((b for b in berries if b.track_id == self.target_id), None)
+        stale = False
+        if target is not None:
+            self._last_target = target
+            obstacles = tuple(b for b in berries if b is not target)
+        elif self._last_target is not None:
+            target, stale = self._last_target, True
+            near = self.config.target_merge_distance
+            obstacles = tuple(
+                b
+                for b in berries
+                if np.linalg.norm(b.box.center - target.box.center) > near or b.cls != target.cls
+            )
+        else:
+            obstacles = berries
+        return Snapshot(
+            timestamp, berries, target, stale, obstacles, MappingProxyType(dict(latency))
+        )
