@@ -1,0 +1,226 @@
+"""Oracle perception: a PerceptionSource made from the simulator's ground truth.
+
+It replaces the camera + detector + tracker + localisation chain with ground-truth 3D boxes that
+pass through a configurable error model (:class:`~strawpick.sim_eval.suites.OracleConfig`), so
+that the picking methods can be compared without a trained detector, and so that each error
+source (noise, misses, occlusion, latency, calibration) can be switched on alone.
+
+Per snapshot:
+
+1. the ground truth is read at grab time; the clock then advances by ``latency`` (the loop's
+   processing time), so the controller acts on a view that old, as on the robot;
+2. each berry's true box is moved into the camera frame with the true extrinsic and projected
+   (pinhole) to an image box; berries outside the image or inside the gripper are not seen;
+3. its visible fraction is estimated from the image ellipses of the berries in front of it
+   (a 9 x 9 sample grid); the detector misses it with probability
+   ``miss_rate + occlusion_miss (1 - visible)`` and always below ``min_visible``;
+4. its centre gets Gaussian noise in the camera frame (depth noise growing with distance
+   squared), and an occluded berry's depth is pulled towards the occluder's;
+5. the noisy camera-frame box goes back to the arm frame with the *believed* extrinsic, which
+   differs from the true one by the episode's calibration error.
+
+Ripe berries carry their ground-truth id as ``track_id`` (a perfect tracker); the target keeps
+its last known position with ``target_stale`` when it is not seen, as the real loop does.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from types import MappingProxyType
+
+import numpy as np
+
+from strawpick.geometry import Intrinsics
+from strawpick.runtime.hardware import Clock
+from strawpick.sim_eval.suites import OracleConfig
+from strawpick.types import Berry3D, Box3D, Snapshot
+
+
+@dataclass(frozen=True)
+class TrueBerry:
+    """One berry as the simulator knows it: arm-frame box, class, hidden inside the gripper."""
+
+    id: int
+    cls: str
+    box: Box3D
+    hidden: bool = False
+
+
+TruthFn = Callable[[], Sequence[TrueBerry]]
+
+
+def perturbed_extrinsic(
+    camera_to_arm: np.ndarray, rng: np.random.Generator, trans_std: float, rot_std: float
+) -> np.ndarray:
+    """(4, 4) the true camera -> arm transform with a small random rigid error applied."""
+    axis = rng.normal(size=3)
+    axis /= max(np.linalg.norm(axis), 1e-12)
+    angle = rng.normal(0.0, rot_std) if rot_std > 0 else 0.0
+    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    rot = np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * k @ k
+    delta = np.eye(4)
+    delta[:3, :3] = rot
+    delta[:3, 3] = rng.normal(0.0, trans_std, size=3) if trans_std > 0 else 0.0
+    return delta @ np.asarray(camera_to_arm, dtype=np.float64)
+
+
+def _corners(box: Box3D) -> np.ndarray:
+    """(8, 3) the corners of an axis-aligned box."""
+    signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+    return box.center + signs * box.size / 2
+
+
+def _project(points_cam: np.ndarray, intr: Intrinsics) -> np.ndarray:
+    z = np.maximum(points_cam[:, 2], 1e-6)
+    return np.stack(
+        [points_cam[:, 0] / z * intr.fx + intr.cx, points_cam[:, 1] / z * intr.fy + intr.cy], 1
+    )
+
+
+def image_boxes(
+    berries: Sequence[TrueBerry], arm_to_camera: np.ndarray, intr: Intrinsics
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Project boxes: (N, 4) xyxy pixels (unclipped), (N,) centre depth [m], (N, 3) camera
+    centres."""
+    boxes = np.zeros((len(berries), 4))
+    centres = np.zeros((len(berries), 3))
+    for i, b in enumerate(berries):
+        pts = _corners(b.box) @ arm_to_camera[:3, :3].T + arm_to_camera[:3, 3]
+        uv = _project(pts, intr)
+        boxes[i] = [uv[:, 0].min(), uv[:, 1].min(), uv[:, 0].max(), uv[:, 1].max()]
+        centres[i] = arm_to_camera[:3, :3] @ b.box.center + arm_to_camera[:3, 3]
+    return boxes, centres[:, 2].copy(), centres
+
+
+def visible_fractions(
+    boxes_xyxy: np.ndarray, depth: np.ndarray, intr: Intrinsics, grid: int = 9
+) -> tuple[np.ndarray, np.ndarray]:
+    """(N,) the visible fraction of each berry's image ellipse (in the image, not covered by a
+    nearer berry's ellipse) and (N,) the depth of its main occluder (its own depth if none)."""
+    n = len(boxes_xyxy)
+    vis = np.ones(n)
+    occ_depth = depth.copy()
+    s = (np.arange(grid) + 0.5) / grid * 2 - 1
+    gx, gy = np.meshgrid(s, s)
+    inside = gx**2 + gy**2 <= 1.0
+    ux, uy = gx[inside], gy[inside]
+    cx, cy = (boxes_xyxy[:, 0] + boxes_xyxy[:, 2]) / 2, (boxes_xyxy[:, 1] + boxes_xyxy[:, 3]) / 2
+    hx = np.maximum((boxes_xyxy[:, 2] - boxes_xyxy[:, 0]) / 2, 1e-6)
+    hy = np.maximum((boxes_xyxy[:, 3] - boxes_xyxy[:, 1]) / 2, 1e-6)
+    for i in range(n):
+        px, py = cx[i] + ux * hx[i], cy[i] + uy * hy[i]
+        seen = (px >= 0) & (px < intr.width) & (py >= 0) & (py < intr.height)
+        best, best_cover = -1, 0
+        for j in range(n):
+            if j == i or depth[j] >= depth[i]:
+                continue
+            cover = ((px - cx[j]) / hx[j]) ** 2 + ((py - cy[j]) / hy[j]) ** 2 <= 1.0
+            if cover.any():
+                if cover.sum() > best_cover:
+                    best, best_cover = j, int(cover.sum())
+                seen &= ~cover
+        vis[i] = seen.mean()
+        if best >= 0:
+            occ_depth[i] = depth[best]
+    return vis, occ_depth
+
+
+class OraclePerception:
+    """A :class:`~strawpick.runtime.hardware.PerceptionSource` over simulator ground truth.
+
+    truth: returns the berries now (arm frame). camera_to_arm: the true (4, 4) extrinsic.
+    """
+
+    def __init__(
+        self,
+        truth: TruthFn,
+        clock: Clock,
+        camera_to_arm: np.ndarray,
+        intrinsics: Intrinsics,
+        cfg: OracleConfig,
+        rng: np.random.Generator,
+    ) -> None:
+        self._truth, self._clock, self._cfg, self._rng = truth, clock, cfg, rng
+        self._intr = intrinsics
+        self._true_c2a = np.asarray(camera_to_arm, dtype=np.float64)
+        self._arm_to_cam = np.linalg.inv(self._true_c2a)
+        self.believed_camera_to_arm = perturbed_extrinsic(
+            self._true_c2a, rng, cfg.calibration_error, cfg.calibration_rot
+        )
+        self._target: int | None = None
+        self._last_target: Berry3D | None = None
+
+    @property
+    def calibration_error(self) -> float:
+        """Metres the believed extrinsic moves a point 0.3 m in front of the camera."""
+        p = np.array([0.0, 0.0, 0.3, 1.0])
+        return float(np.linalg.norm((self.believed_camera_to_arm - self._true_c2a) @ p))
+
+    def set_target(self, track_id: int | None) -> None:
+        if track_id != self._target:
+            self._last_target = None
+        self._target = track_id
+
+    def snapshot(self) -> Snapshot:
+        t_grab = self._clock.now()
+        truth = list(self._truth())
+        berries = self._observe(truth)
+        if self._cfg.latency > 0:
+            self._clock.sleep(self._cfg.latency)
+        target = next((b for b in berries if b.track_id == self._target), None)
+        stale = False
+        if target is None and self._target is not None and self._last_target is not None:
+            target, stale = self._last_target, True
+        elif target is not None:
+            self._last_target = target
+        obstacles = tuple(b for b in berries if not (target is not None and b is target))
+        return Snapshot(
+            timestamp=t_grab,
+            berries=tuple(berries),
+            target=target,
+            target_stale=stale,
+            obstacles=obstacles,
+            latency_s=MappingProxyType({"oracle": self._cfg.latency}),
+        )
+
+    def _observe(self, truth: list[TrueBerry]) -> list[Berry3D]:
+        cfg, rng, intr = self._cfg, self._rng, self._intr
+        if not truth:
+            return []
+        boxes, depth, centres = image_boxes(truth, self._arm_to_cam, intr)
+        vis, occ_depth = visible_fractions(boxes, depth, intr)
+        out = []
+        for i, b in enumerate(truth):
+            # one draw per berry per look whatever happens, so the stream stays aligned
+            u, noise, size_n, flip = (
+                rng.random(),
+                rng.normal(size=3),
+                rng.normal(size=3),
+                rng.random(),
+            )
+            if b.hidden or depth[i] <= 0.02 or vis[i] < cfg.min_visible:
+                continue
+            if u < cfg.miss_rate + cfg.occlusion_miss * (1.0 - vis[i]):
+                continue
+            scale = (depth[i] / 0.3) ** 2
+            c = centres[i] + noise * np.array(
+                [cfg.position_noise, cfg.position_noise, cfg.depth_noise * scale]
+            )
+            c[2] -= cfg.occlusion_bias * (1.0 - vis[i]) * max(0.0, depth[i] - occ_depth[i])
+            c_arm = self.believed_camera_to_arm[:3, :3] @ c + self.believed_camera_to_arm[:3, 3]
+            size = np.abs(b.box.size * (1.0 + cfg.size_noise * size_n))
+            size[1] = size[0]  # the paper's symmetry: width = length
+            cls = b.cls
+            if flip < cfg.class_flip:
+                cls = "unripe" if cls == "ripe" else "ripe"
+            out.append(
+                Berry3D(
+                    box=Box3D(c_arm, size),
+                    cls=cls,
+                    score=float(min(1.0, 0.7 + 0.3 * vis[i])),
+                    track_id=b.id if cls == "ripe" else None,
+                    box_xyxy=boxes[i].astype(np.float32),
+                )
+            )
+        return out
