@@ -99,7 +99,6 @@ def _size_error(
         f"{model.cfg.source}"
     )
     offset = header.size
-    boundaries = {offset: 0}
     for row in model.table[:cutoff]:
         if row.floats and offset + 4 * row.floats > actual:
             missing = offset + 4 * row.floats - actual
@@ -109,15 +108,14 @@ def _size_error(
             )
             break
         offset += 4 * row.floats
-        boundaries[offset] = row.index + 1
     else:
         msg += f"; {actual - expected} bytes left over after layer {cutoff - 1}"
-    for row in model.table[cutoff:]:
-        offset += 4 * row.floats
-        boundaries.setdefault(offset, row.index + 1)
-    held = boundaries.get(actual)
-    if held is not None and held != cutoff:
-        msg += f" (the file holds exactly the first {held} layers: cutoff={held})"
+    sizes = np.cumsum([header.size] + [4 * r.floats for r in model.table])
+    fits = [c for c, size in enumerate(sizes) if size == actual]
+    if fits and cutoff not in fits:
+        lo, hi = fits[0], fits[-1]
+        span = f"cutoff={lo}" if lo == hi else f"any cutoff in {lo}..{hi}"
+        msg += f" (the file holds exactly the weights of the first {hi} layers: {span})"
     return msg
 
 
