@@ -1,0 +1,82 @@
+"""darknet's learning-rate schedule, its SGD semantics, and the weight EMA."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+from torch import nn
+
+from strawpick.train.ema import ModelEMA
+from strawpick.train.schedule import LrSchedule, make_optimizer, set_lr
+
+torch.set_num_threads(1)
+
+
+def test_burn_in_is_power_4_then_steps_scale() -> None:
+    s = LrSchedule(0.001, burn_in=1000, policy="steps", steps=(4000, 4500), scales=(0.1, 0.1))
+    assert s.rate(0) == 0.0
+    assert math.isclose(s.rate(500), 0.001 * 0.5**4)
+    assert math.isclose(s.rate(999), 0.001 * (999 / 1000) ** 4)
+    assert s.rate(1000) == 0.001 and s.rate(3999) == 0.001
+    assert math.isclose(s.rate(4000), 0.0001)  # darknet: scaled from the step on
+    assert math.isclose(s.rate(4499), 0.0001)
+    assert math.isclose(s.rate(4500), 0.00001)
+    assert math.isclose(s.rate(10**6), 0.00001)
+
+
+def test_cosine_and_sgdr() -> None:
+    cos = LrSchedule(0.01, policy="cosine", max_batches=100, lr_min=0.0)
+    assert cos.rate(0) == 0.01 and math.isclose(cos.rate(50), 0.005)
+    assert math.isclose(cos.rate(100), 0.0, abs_tol=1e-12)
+    sgdr = LrSchedule(0.01, policy="sgdr", sgdr_cycle=10, sgdr_mult=2, max_batches=100, lr_min=0)
+    assert math.isclose(sgdr.rate(10), 0.0, abs_tol=1e-12)  # end of the first cycle
+    assert math.isclose(sgdr.rate(11), 0.005 * (1 + math.cos(math.pi / 20)))  # restarted, 20 long
+    with pytest.raises(ValueError, match="policy"):
+        LrSchedule(0.01, policy="poly")
+    with pytest.raises(ValueError, match="scales"):
+        LrSchedule(0.01, policy="steps", steps=(10,), scales=())
+
+
+def test_sgd_equals_darknet_update_rule() -> None:
+    # darknet: v += -decay*B*w + sum(deltas); w += lr/B * v; v *= momentum (conv weights);
+    # torch SGD on the batch-mean loss with weight_decay=decay must give the same weights
+    torch.manual_seed(0)
+    conv = nn.Conv2d(2, 3, 3, bias=True)
+    w0, b0 = conv.weight.detach().clone(), conv.bias.detach().clone()
+    opt = make_optimizer(conv, momentum=0.949, decay=0.0005)
+    batch, lr = 8, 0.01
+    x = torch.randn(batch, 2, 5, 5)
+    w, b = w0.clone(), b0.clone()
+    vw, vb = torch.zeros_like(w), torch.zeros_like(b)
+    for _ in range(3):
+        set_lr(opt, lr)
+        opt.zero_grad()
+        (conv(x) ** 2).sum().div(batch).backward()
+        wr, br = w.clone().requires_grad_(), b.clone().requires_grad_()
+        (torch.nn.functional.conv2d(x, wr, br) ** 2).sum().backward()
+        assert wr.grad is not None and br.grad is not None
+        vw += -0.0005 * batch * w - wr.grad  # darknet's deltas are minus the gradient
+        vb += -br.grad  # no decay on biases
+        w, b = w + lr / batch * vw, b + lr / batch * vb
+        vw, vb = vw * 0.949, vb * 0.949
+        opt.step()
+    assert torch.allclose(conv.weight, w, atol=1e-6)
+    assert torch.allclose(conv.bias, b, atol=1e-6)
+
+
+def test_ema_follows_the_weights() -> None:
+    model = nn.Sequential(nn.Conv2d(1, 1, 1), nn.BatchNorm2d(1))
+    ema = ModelEMA(model, decay=0.5, tau=1e-9)
+    with torch.no_grad():
+        model[0].weight.fill_(2.0)
+        model[1].running_mean.fill_(3.0)
+    before = ema.module[0].weight.clone()
+    ema.update(model)
+    assert torch.allclose(ema.module[0].weight, 0.5 * before + 1.0)
+    assert ema.module[1].running_mean.item() == 3.0
+    state = ema.state_dict()
+    other = ModelEMA(model)
+    other.load_state_dict(state)
+    assert other.updates == 1 and torch.equal(other.module[0].weight, ema.module[0].weight)
