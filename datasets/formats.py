@@ -118,7 +118,7 @@ def read_dataset(path: str | Path, fmt: str | None = None) -> DetectionSet:
     """
     loaded = load_dataset(path, fmt)
     if any(i.severity == "error" for i in loaded.issues):
-        raise DatasetError(str(path), loaded.issues)
+        raise DatasetError(str(path), loaded.issues, " (`strawpick data check` lists them all)")
     return loaded.dataset
 
 

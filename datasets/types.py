@@ -124,16 +124,13 @@ class Issue:
 class DatasetError(ValueError):
     """A dataset that cannot be used as is; ``issues`` holds every problem found."""
 
-    def __init__(self, source: str, issues: Sequence[Issue]) -> None:
+    def __init__(self, source: str, issues: Sequence[Issue], hint: str = "") -> None:
         self.source = source
         self.issues = tuple(issues)
         errors = [i for i in self.issues if i.severity == "error"]
         shown = "\n  ".join(str(i) for i in errors[:20])
         more = f"\n  ... and {len(errors) - 20} more" if len(errors) > 20 else ""
-        super().__init__(
-            f"{source}: {len(errors)} error(s) in the dataset "
-            f"(run `strawpick data check`):\n  {shown}{more}"
-        )
+        super().__init__(f"{source}: {len(errors)} error(s) in the dataset{hint}:\n  {shown}{more}")
 
 
 @dataclass(frozen=True)

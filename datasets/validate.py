@@ -6,9 +6,11 @@ coordinates round); beyond that it is an error naming the label file and line or
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
-from strawpick.datasets.types import Issue, Loaded
+from strawpick.datasets.types import DatasetError, DetectionSet, Issue, Loaded
 
 TOLERANCE_PX = 0.5
 
@@ -35,3 +37,16 @@ def box_issues(loaded: Loaded) -> list[Issue]:
                 msg = f"box {box} is outside the {s.width}x{s.height} image {s.image}"
                 issues.append(Issue("error", file, loc, msg, "outside-image"))
     return issues
+
+
+def check_classes(ds: DetectionSet, n_classes: int, cfg_path: str | Path) -> None:
+    """Raise :class:`DatasetError` when the dataset's class count differs from the cfg's
+    ``[yolo] classes`` (the trainer calls this before it builds anything)."""
+    if len(ds.class_names) == n_classes:
+        return
+    names = ", ".join(ds.class_names) or "none"
+    msg = (
+        f"the dataset has {len(ds.class_names)} classes ({names}) but {cfg_path} has "
+        f"classes={n_classes} in its [yolo] layers"
+    )
+    raise DatasetError(str(ds.root), [Issue("error", str(cfg_path), "classes", msg, "class-count")])
