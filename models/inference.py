@@ -1,0 +1,96 @@
+"""Detection with the PyTorch network: images in, :class:`strawpick.types.Detections` out.
+
+Steps, as darknet's detector does them: preprocessing (plain resize or letterbox, shared with
+the ONNX runtime through :mod:`strawpick.preprocess`), the network, the [yolo] decode, the
+score threshold on objectness x class probability (every class over the threshold is a
+candidate, as in darknet), per-class NMS of the kind the last [yolo] layer names, and the
+boxes mapped back to the original image's pixels.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from strawpick.models.darknet import Darknet
+from strawpick.models.nms import DEFAULT_IOU, nms_per_class
+from strawpick.models.yolo import decode
+from strawpick.preprocess import LetterboxInfo, boxes_network_to_image, preprocess
+from strawpick.types import Detections
+
+DEFAULT_CONFIDENCE = 0.7  # the robot's threshold in the paper
+
+
+@dataclass(frozen=True)
+class DetectOptions:
+    """conf: score threshold (objectness x class probability). iou: NMS threshold.
+    letterbox: keep the aspect ratio with grey padding (else stretch, darknet's default).
+    nms_kind: None for the last [yolo] layer's ``nms_kind``."""
+
+    conf: float = DEFAULT_CONFIDENCE
+    iou: float = DEFAULT_IOU
+    letterbox: bool = False
+    nms_kind: str | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("conf", "iou"):
+            value = getattr(self, name)
+            if not 0.0 <= value <= 1.0:
+                raise ValueError(f"DetectOptions.{name}: {value} outside [0, 1]")
+
+
+def select(
+    boxes: torch.Tensor,
+    obj: torch.Tensor,
+    cls: torch.Tensor,
+    conf: float,
+    iou: float,
+    kind: str,
+    beta: float,
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """One image's (N, 4) boxes, (N,) objectness, (N, C) class probabilities -> the kept
+    (K, 4) boxes, (K,) scores and (K,) classes after the threshold and per-class NMS."""
+    scores = obj[:, None] * cls  # (N, C)
+    candidate, klass = torch.nonzero(scores > conf, as_tuple=True)
+    b, s = boxes[candidate], scores[candidate, klass]
+    keep = nms_per_class(b, s, klass, iou, kind, beta)
+    return b[keep], s[keep], klass[keep]
+
+
+@torch.no_grad()
+def detect(
+    model: Darknet, images_rgb: Sequence[np.ndarray], options: DetectOptions | None = None
+) -> list[Detections]:
+    """Detections for each (H, W, 3) uint8 RGB image; boxes xyxy in that image's pixels."""
+    options = options or DetectOptions()
+    net_w, net_h = model.net.width, model.net.height
+    prepared = [preprocess(im, net_w, net_h, options.letterbox) for im in images_rgb]
+    if not prepared:
+        return []
+    device = next(model.parameters()).device
+    x = torch.from_numpy(np.stack([p.tensor for p in prepared])).to(device)
+    model.eval()
+    boxes, obj, cls = decode(model(x), model.heads, net_w, net_h)
+    last = model.heads[-1]
+    kind = options.nms_kind or last.nms_kind
+    return [
+        _to_detections(
+            select(boxes[i], obj[i], cls[i], options.conf, options.iou, kind, last.beta_nms),
+            p.info,
+        )
+        for i, p in enumerate(prepared)
+    ]
+
+
+def _to_detections(
+    kept: tuple[torch.Tensor, torch.Tensor, torch.Tensor], info: LetterboxInfo
+) -> Detections:
+    boxes, scores, classes = (t.cpu().numpy() for t in kept)
+    return Detections(
+        boxes_network_to_image(boxes, info).astype(np.float32),
+        scores.astype(np.float32),
+        classes.astype(np.int64),
+    )

@@ -1,0 +1,52 @@
+"""The cfgs and class names bundled with strawpick (``models/cfg/``), found by name.
+
+``cfg_path("yolov4-tiny-strawberry")`` is the path of the bundled file; ``resolve_cfg`` also
+accepts a path to any cfg, so that CLI options take either.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+CFG_DIR = Path(__file__).resolve().parent / "cfg"
+
+
+def bundled_cfgs() -> list[str]:
+    """Names of the bundled cfgs (without ``.cfg``), sorted."""
+    return sorted(p.stem for p in CFG_DIR.glob("*.cfg"))
+
+
+def cfg_path(name: str) -> Path:
+    """The bundled cfg ``name`` (with or without ``.cfg``); KeyError listing the others."""
+    path = CFG_DIR / (name if name.endswith(".cfg") else f"{name}.cfg")
+    if not path.is_file():
+        raise KeyError(f"no bundled cfg {name!r}; bundled: {', '.join(bundled_cfgs())}")
+    return path
+
+
+def resolve_cfg(name_or_path: str | Path) -> Path:
+    """An existing file path as given, else the bundled cfg of that name."""
+    path = Path(name_or_path)
+    if path.is_file():
+        return path
+    try:
+        return cfg_path(str(name_or_path))
+    except KeyError:
+        raise FileNotFoundError(
+            f"cfg {str(name_or_path)!r} is neither a file nor a bundled cfg "
+            f"({', '.join(bundled_cfgs())})"
+        ) from None
+
+
+def names_path(name: str = "strawberry") -> Path:
+    """A bundled ``.names`` file."""
+    path = CFG_DIR / f"{name}.names"
+    if not path.is_file():
+        raise KeyError(f"no bundled names file {name!r}")
+    return path
+
+
+def load_names(path: str | Path) -> tuple[str, ...]:
+    """Class names, one a line (darknet's ``.names``), blank lines skipped."""
+    lines = Path(path).read_text(encoding="utf-8").splitlines()
+    return tuple(line.strip() for line in lines if line.strip())
