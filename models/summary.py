@@ -69,7 +69,8 @@ class LayerInfo:
         row = f"{self.index:4d} {self.kind[:8]:<8} {detail:<22}"
         c, h, w = self.input
         oc, oh, ow = self.output
-        row += f"{w:4d} x{h:4d} x{c:4d} -> {ow:4d} x{oh:4d} x{oc:4d}"
+        source = "" if isinstance(b, RouteBlock) else f"{w:4d} x{h:4d} x{c:4d}"
+        row += f"{source:>17} -> {ow:4d} x{oh:4d} x{oc:4d}"
         return row + (f" {self.bflops:7.3f} BF" if self.bflops else "")
 
 

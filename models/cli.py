@@ -1,0 +1,247 @@
+"""``strawpick model info|forward|convert`` and ``strawpick detect``: thin commands over the
+library. torch is imported only inside the run functions, so ``strawpick --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from strawpick.cli import Command
+
+
+def _add_cfg(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--cfg", required=True, help="a darknet cfg file, or the name of a bundled one"
+    )
+
+
+def _load_model(cfg: str | None, weights: str | None) -> Any:
+    """A network from a cfg (path or bundled name) with .weights or a .pt checkpoint."""
+    from strawpick.models.checkpoint import load_checkpoint, read_checkpoint
+    from strawpick.models.darknet import Darknet
+    from strawpick.models.weights import load_darknet_weights
+    from strawpick.models.zoo import resolve_cfg
+
+    if weights and weights.endswith(".pt"):
+        if cfg is None:
+            return load_checkpoint(weights)[0]
+        model = Darknet.from_file(str(resolve_cfg(cfg)))
+        model.load_state_dict(read_checkpoint(weights)["state_dict"], strict=True)
+        return model.eval()
+    if cfg is None:
+        raise SystemExit("--cfg is needed with a .weights file")
+    model = Darknet.from_file(str(resolve_cfg(cfg)))
+    if weights:
+        load_darknet_weights(model, weights)
+    return model.eval()
+
+
+# --- model info -----------------------------------------------------------------------------
+
+
+def _configure_info(parser: argparse.ArgumentParser) -> None:
+    _add_cfg(parser)
+    parser.add_argument("--json", action="store_true", help="print a JSON object instead")
+
+
+def _run_info(args: argparse.Namespace) -> int:
+    from strawpick.models.cfg import load_cfg
+    from strawpick.models.summary import layer_table, totals
+    from strawpick.models.zoo import resolve_cfg
+
+    cfg = load_cfg(resolve_cfg(args.cfg))
+    rows = layer_table(cfg)
+    t = totals(rows)
+    if args.json:
+        layers = [
+            {
+                "index": r.index,
+                "type": r.kind,
+                "line": r.block.line,
+                "input": list(r.input),
+                "output": list(r.output),
+                "params": r.params,
+                "bflops": r.bflops,
+                **{
+                    k: getattr(r.block, k)
+                    for k in ("filters", "size", "stride")
+                    if hasattr(r.block, k)
+                },
+            }
+            for r in rows
+        ]
+        report = {
+            "cfg": cfg.source,
+            "width": cfg.net.width,
+            "height": cfg.net.height,
+            "channels": cfg.net.channels,
+            "layers": layers,
+            "conv_layers": t.conv_layers,
+            "params": t.params,
+            "floats": t.floats,
+            "weights_bytes": t.weights_bytes,
+            "bflops": t.bflops,
+        }
+        print(json.dumps(report, indent=1))
+        return 0
+    print(f"{cfg.source}: {cfg.net.width} x {cfg.net.height} x {cfg.net.channels}")
+    print("   i type     filters  size/strd / inputs    input             -> output")
+    for r in rows:
+        print(r.describe())
+    print(
+        f"Total: {len(rows)} layers, {t.conv_layers} convolutional, {t.params:,} parameters, "
+        f".weights {t.weights_bytes:,} bytes, {t.bflops:.3f} BFLOPs"
+    )
+    return 0
+
+
+# --- model forward --------------------------------------------------------------------------
+
+
+def _configure_forward(parser: argparse.ArgumentParser) -> None:
+    _add_cfg(parser)
+    parser.add_argument("--weights", required=True, help="darknet .weights or a .pt checkpoint")
+    parser.add_argument("--input", required=True, help="(3, H, W) float32 .npy, RGB / 255")
+    parser.add_argument("--out", required=True, help="folder for the .npy outputs")
+    parser.add_argument("--all-layers", action="store_true", help="also every layer's output")
+
+
+def _run_forward(args: argparse.Namespace) -> int:
+    import numpy as np
+    import torch
+
+    from strawpick.models.yolo import yolo_activation
+
+    x = np.load(args.input)
+    if x.ndim != 3 or x.dtype != np.float32:
+        print(
+            f"{args.input}: expected a (3, H, W) float32 array, got {x.shape} {x.dtype}",
+            file=sys.stderr,
+        )
+        return 2
+    model = _load_model(args.cfg, args.weights)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    with torch.no_grad():
+        batch = torch.from_numpy(x)[None]
+        raws = model(batch)
+        for k, (raw, head) in enumerate(zip(raws, model.heads, strict=True)):
+            stem = f"yolo{k}_L{head.index:03d}"
+            np.save(out / f"{stem}_raw.npy", raw[0].numpy())
+            np.save(out / f"{stem}_act.npy", yolo_activation(raw, head)[0].numpy())
+            print(f"{stem}: {tuple(raw.shape[1:])} -> {out / stem}_raw.npy, _act.npy")
+        if args.all_layers:
+            for i, y in enumerate(model.forward_layers(batch)):
+                np.save(out / f"layer_{i:03d}_{model.table[i].kind}.npy", y[0].numpy())
+            print(f"{len(model.layers)} layer outputs -> {out}/layer_<iii>_<type>.npy")
+    return 0
+
+
+# --- model convert --------------------------------------------------------------------------
+
+
+def _configure_convert(parser: argparse.ArgumentParser) -> None:
+    _add_cfg(parser)
+    source = parser.add_mutually_exclusive_group(required=True)
+    source.add_argument("--weights", help="darknet .weights in (writes a .pt checkpoint)")
+    source.add_argument("--checkpoint", help=".pt checkpoint in (writes darknet .weights)")
+    parser.add_argument("--out", required=True, help="the file to write")
+    parser.add_argument("--cutoff", type=int, default=None, help="only the first N layers")
+
+
+def _run_convert(args: argparse.Namespace) -> int:
+    from strawpick.models.checkpoint import read_checkpoint, save_checkpoint
+    from strawpick.models.darknet import Darknet
+    from strawpick.models.weights import WeightsHeader, load_darknet_weights, save_darknet_weights
+    from strawpick.models.zoo import resolve_cfg
+
+    model = Darknet.from_file(str(resolve_cfg(args.cfg)))
+    if args.weights:
+        header = load_darknet_weights(model, args.weights, cutoff=args.cutoff)
+        save_checkpoint(model, args.out, seen=header.seen)
+        held = "all" if args.cutoff is None else f"the first {args.cutoff}"
+        print(f"{args.weights} ({held} layers) -> {args.out}")
+    else:
+        data = read_checkpoint(args.checkpoint)
+        model.load_state_dict(data["state_dict"], strict=True)
+        header = WeightsHeader(seen=int(data.get("seen", 0)))
+        path = save_darknet_weights(model, args.out, cutoff=args.cutoff, header=header)
+        print(f"{args.checkpoint} -> {path} ({path.stat().st_size:,} bytes)")
+    return 0
+
+
+# --- detect ---------------------------------------------------------------------------------
+
+
+def _configure_detect(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("images", nargs="+", help="image files")
+    _add_cfg(parser)
+    parser.add_argument("--weights", required=True, help="darknet .weights or a .pt checkpoint")
+    parser.add_argument("--conf", type=float, default=0.7, help="score threshold (0.7)")
+    parser.add_argument("--iou", type=float, default=0.45, help="NMS threshold (0.45)")
+    parser.add_argument("--letterbox", action="store_true", help="keep the aspect ratio")
+    parser.add_argument("--names", default=None, help="class names file (default: bundled)")
+    parser.add_argument("--out", default="detections", help="output folder (./detections)")
+
+
+def _run_detect(args: argparse.Namespace) -> int:
+    import cv2
+
+    from strawpick.models.annotate import draw_detections, read_rgb
+    from strawpick.models.inference import DetectOptions, detect
+    from strawpick.models.zoo import load_names, names_path
+
+    model = _load_model(args.cfg, args.weights)
+    names = load_names(args.names or names_path())
+    classes = model.heads[-1].classes
+    if len(names) != classes:
+        print(f"names file has {len(names)} names, the cfg {classes} classes", file=sys.stderr)
+        return 2
+    options = DetectOptions(conf=args.conf, iou=args.iou, letterbox=args.letterbox)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    report: list[dict[str, Any]] = []
+    for image_path in args.images:
+        image = read_rgb(image_path)
+        found = detect(model, [image], options)[0]
+        annotated = draw_detections(image, found, names)
+        target = out / (Path(image_path).stem + ".jpg")
+        cv2.imwrite(str(target), cv2.cvtColor(annotated, cv2.COLOR_RGB2BGR))
+        report.append(
+            {
+                "image": str(image_path),
+                "width": int(image.shape[1]),
+                "height": int(image.shape[0]),
+                "annotated": str(target),
+                "detections": [
+                    {
+                        "box_xyxy": [round(float(v), 2) for v in box],
+                        "class": names[int(c)],
+                        "score": round(float(s), 4),
+                    }
+                    for box, s, c in zip(found.boxes_xyxy, found.scores, found.classes, strict=True)
+                ],
+            }
+        )
+        print(f"{image_path}: {len(found)} detections -> {target}")
+    summary = {
+        "cfg": args.cfg,
+        "weights": args.weights,
+        "conf": args.conf,
+        "iou": args.iou,
+        "letterbox": args.letterbox,
+        "images": report,
+    }
+    (out / "detections.json").write_text(json.dumps(summary, indent=1))
+    print(f"-> {out / 'detections.json'}")
+    return 0
+
+
+INFO = Command(_configure_info, _run_info)
+FORWARD = Command(_configure_forward, _run_forward)
+CONVERT = Command(_configure_convert, _run_convert)
+DETECT = Command(_configure_detect, _run_detect)
