@@ -108,7 +108,7 @@ def _convert(value: Any, tp: Any, where: str) -> Any:
             raise ConfigError(f"{where}: expected {len(args)} values, got {len(value)}")
         return tuple(
             _convert(v, a, f"{where}[{i}]")
-            for i, (v, a) in enumerate(zip(args, value, strict=True))
+            for i, (v, a) in enumerate(zip(value, args, strict=True))
         )
     if origin in (dict, Mapping) or tp is dict:
         if not isinstance(value, Mapping):
