@@ -1,0 +1,160 @@
+"""``strawpick data check``: every problem of a dataset, and ``--fix`` into a new folder.
+
+The check adds to what the readers and the box checks find (:func:`load_dataset`): each image
+is decoded (a truncated file is unreadable even when its header is fine), its real size compared
+with the size its labels declare (labelme, COCO), and images are hashed to find duplicates.
+Empty label files are allowed and counted. :func:`fix_dataset` writes a repaired copy: boxes
+clipped to their image, boxes left without area dropped, and what cannot be repaired (samples
+whose image is missing, unreadable or of the wrong size, duplicate images after the first, label
+lines with an unknown class or malformed) left out, each change listed; the user's folder is
+never modified and the new folder appears only when complete.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from strawpick.datasets.files import file_hash
+from strawpick.datasets.formats import load_dataset, write_dataset
+from strawpick.datasets.types import DetectionSet, Issue, Loaded, Sample
+
+# issues whose sample cannot be used at all
+_SAMPLE_ERRORS = {"unreadable-image", "size-mismatch", "duplicate-image"}
+
+
+@dataclass(frozen=True)
+class CheckReport:
+    """The outcome of a check: every issue and the dataset's counts."""
+
+    root: Path
+    fmt: str
+    issues: tuple[Issue, ...]
+    n_images: int
+    n_boxes: int
+    boxes_per_class: dict[str, int] = field(default_factory=dict)
+
+    @property
+    def errors(self) -> tuple[Issue, ...]:
+        return tuple(i for i in self.issues if i.severity == "error")
+
+    @property
+    def ok(self) -> bool:
+        return not self.errors
+
+    def count(self, code: str) -> int:
+        return sum(1 for i in self.issues if i.code == code)
+
+    def summary(self) -> str:
+        sev = Counter(i.severity for i in self.issues)
+        classes = ", ".join(f"{k} {v}" for k, v in self.boxes_per_class.items()) or "none"
+        return (
+            f"{self.root} ({self.fmt}): {self.n_images} images, {self.n_boxes} boxes "
+            f"({classes}), {self.count('empty-label')} empty label files; "
+            f"{sev['error']} errors, {sev['warning']} warnings"
+        )
+
+    def format(self) -> str:
+        """One line per issue (errors first), then the summary."""
+        order = {"error": 0, "warning": 1, "info": 2}
+        lines = [str(i) for i in sorted(self.issues, key=lambda i: order[i.severity])]
+        return "\n".join([*lines, self.summary()])
+
+
+def image_issues(loaded: Loaded) -> list[Issue]:
+    """Decode every image, compare its size with the labels', and find duplicate images."""
+    issues = []
+    first_of: dict[str, str] = {}
+    for s in loaded.dataset.samples:
+        path = loaded.dataset.root / s.image
+        image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+        if image is None:
+            msg = "unreadable image (cannot be decoded)"
+            issues.append(Issue("error", s.image, "", msg, "unreadable-image"))
+            continue
+        h, w = image.shape[:2]
+        if (w, h) != (s.width, s.height):
+            label = loaded.label_files.get(s.image, s.image)
+            msg = f"image {s.image} is {w}x{h} but the labels say {s.width}x{s.height}"
+            issues.append(Issue("error", label, "imageWidth/imageHeight", msg, "size-mismatch"))
+        digest = file_hash(path)
+        if digest in first_of:
+            msg = f"duplicate image: same content as {first_of[digest]}"
+            issues.append(Issue("error", s.image, "", msg, "duplicate-image"))
+        else:
+            first_of[digest] = s.image
+    return issues
+
+
+def _report(loaded: Loaded, issues: list[Issue]) -> CheckReport:
+    ds = loaded.dataset
+    counts = Counter(int(c) for s in ds.samples for c in s.classes)
+    per_class = {name: counts.get(i, 0) for i, name in enumerate(ds.class_names)}
+    n_boxes = sum(len(s.classes) for s in ds.samples)
+    return CheckReport(ds.root, loaded.fmt, tuple(issues), len(ds.samples), n_boxes, per_class)
+
+
+def check_dataset(path: str | Path, fmt: str | None = None) -> CheckReport:
+    """Every problem of the dataset at ``path`` (format detected when ``fmt`` is None)."""
+    loaded = load_dataset(path, fmt)
+    return _report(loaded, [*loaded.issues, *image_issues(loaded)])
+
+
+def _fixed_sample(s: Sample) -> tuple[Sample, int, int]:
+    """The sample with its boxes clipped; (sample, boxes clipped, boxes dropped)."""
+    b = s.boxes_xyxy
+    clipped = b.copy()
+    clipped[:, [0, 2]] = np.clip(b[:, [0, 2]], 0, s.width)
+    clipped[:, [1, 3]] = np.clip(b[:, [1, 3]], 0, s.height)
+    finite = np.all(np.isfinite(clipped), axis=1)
+    keep = finite & (clipped[:, 2] > clipped[:, 0]) & (clipped[:, 3] > clipped[:, 1])
+    changed = int(np.sum(np.any(clipped != b, axis=1) & keep))
+    meta = tuple(m for m, k in zip(s.box_meta, keep, strict=True) if k) if s.box_meta else ()
+    new = Sample(s.image, s.width, s.height, clipped[keep], s.classes[keep], meta)
+    return new, changed, int(np.sum(~keep))
+
+
+def fix_dataset(
+    path: str | Path, out: str | Path, fmt: str | None = None
+) -> tuple[CheckReport, list[str]]:
+    """Write a repaired copy of the dataset to the new folder ``out`` in the same format.
+
+    Returns the check of the source and the list of changes made.
+    """
+    loaded = load_dataset(path, fmt)
+    report = _report(loaded, [*loaded.issues, *image_issues(loaded)])
+    ds = loaded.dataset
+    if not ds.class_names:
+        raise ValueError(f"{ds.root}: no class names, nothing to fix against:\n{report.format()}")
+    dropped = {i.file for i in report.issues if i.code in _SAMPLE_ERRORS}
+    changes = [
+        f"left out {p}: {i.message}"
+        for i in report.issues
+        for p in [i.file]
+        if i.code in _SAMPLE_ERRORS
+    ]
+    changes += [
+        f"left out {i.file}:{i.where}: {i.message}"
+        for i in report.issues
+        if i.code in {"bad-line", "unknown-class", "not-a-box"}
+    ]
+    label_of = {v: k for k, v in loaded.label_files.items()}
+    dropped |= {
+        label_of[i.file] for i in report.issues if i.code == "size-mismatch" and i.file in label_of
+    }
+    samples = []
+    for s in ds.samples:
+        if s.image in dropped:
+            continue
+        fixed, n_clipped, n_dropped = _fixed_sample(s)
+        if n_clipped or n_dropped:
+            changes.append(f"{s.image}: {n_clipped} boxes clipped, {n_dropped} empty boxes dropped")
+        samples.append(fixed)
+    kept = {s.image for s in samples}
+    splits = {k: tuple(p for p in v if p in kept) for k, v in ds.splits.items()}
+    write_dataset(DetectionSet(ds.root, ds.class_names, tuple(samples), splits), out, loaded.fmt)
+    return report, changes

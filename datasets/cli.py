@@ -1,0 +1,197 @@
+"""``strawpick data ...`` commands: convert, check, split, stats, show, anchors.
+
+Each is a few lines over the library; a dataset with errors stops the command with the list of
+problems and exit status 1 (``check`` prints every problem and exits 1 when there are errors).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+from strawpick.cli import Command
+
+FORMAT_CHOICES = ("yolo", "labelme", "coco")
+_EXPECTED = (ValueError, OSError, KeyError)  # DatasetError, CfgError, ConfigError are ValueErrors
+
+
+def _guard(
+    name: str, fn: Callable[[argparse.Namespace], int]
+) -> Callable[[argparse.Namespace], int]:
+    def run(args: argparse.Namespace) -> int:
+        try:
+            return fn(args)
+        except _EXPECTED as exc:
+            print(f"strawpick data {name}: {exc}", file=sys.stderr)
+            return 1
+
+    return run
+
+
+def _add_dataset(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("dataset", type=Path, help="dataset folder (or .data / COCO .json file)")
+    parser.add_argument("--format", choices=FORMAT_CHOICES, help="dataset format (default: detect)")
+
+
+def _read(args: argparse.Namespace, split: str = "all"):  # type: ignore[no-untyped-def]
+    from strawpick.datasets.formats import read_dataset
+
+    ds = read_dataset(args.dataset, args.format)
+    return ds.subset(split) if split != "all" else ds
+
+
+# --- convert --------------------------------------------------------------------------------
+
+
+def _convert_configure(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--from", dest="src_fmt", choices=FORMAT_CHOICES, help="default: detect")
+    p.add_argument("--to", dest="dst_fmt", choices=FORMAT_CHOICES, required=True)
+    p.add_argument("src", type=Path)
+    p.add_argument("dst", type=Path, help="new output folder (must not exist or be empty)")
+
+
+def _convert_run(args: argparse.Namespace) -> int:
+    from strawpick.datasets.formats import convert
+
+    ds = convert(args.src, args.dst, args.src_fmt, args.dst_fmt)
+    n = sum(len(s.classes) for s in ds.samples)
+    print(f"wrote {len(ds.samples)} images, {n} boxes as {args.dst_fmt} to {args.dst}")
+    return 0
+
+
+# --- check ----------------------------------------------------------------------------------
+
+
+def _check_configure(p: argparse.ArgumentParser) -> None:
+    _add_dataset(p)
+    p.add_argument(
+        "--fix", type=Path, metavar="OUT", help="write a repaired copy to new folder OUT"
+    )
+
+
+def _check_run(args: argparse.Namespace) -> int:
+    from strawpick.datasets.check import check_dataset, fix_dataset
+
+    if args.fix is None:
+        report = check_dataset(args.dataset, args.format)
+        print(report.format())
+        return 0 if report.ok else 1
+    report, changes = fix_dataset(args.dataset, args.fix, args.format)
+    print(report.format())
+    print(f"\n--fix: {len(changes)} changes written to {args.fix}:")
+    for change in changes:
+        print(f"  {change}")
+    after = check_dataset(args.fix, report.fmt)
+    print(after.format())
+    return 0 if after.ok else 1
+
+
+# --- split ----------------------------------------------------------------------------------
+
+
+def _split_configure(p: argparse.ArgumentParser) -> None:
+    _add_dataset(p)
+    p.add_argument("--valid-fraction", type=float, help="fraction of images for validation")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--train-list", type=Path, help="file listing the training images")
+    p.add_argument("--valid-list", type=Path, help="file listing the validation images")
+    p.add_argument("--overwrite", action="store_true", help="replace existing train/valid lists")
+
+
+def _split_run(args: argparse.Namespace) -> int:
+    from strawpick.datasets.formats import detect_format
+    from strawpick.datasets.split import split_by_lists, split_by_ratio, write_split
+
+    by_lists = args.train_list is not None or args.valid_list is not None
+    if by_lists == (args.valid_fraction is not None):
+        raise ValueError("give either --valid-fraction or both --train-list and --valid-list")
+    if by_lists and (args.train_list is None or args.valid_list is None):
+        raise ValueError("--train-list and --valid-list go together")
+    ds = _read(args)
+    if by_lists:
+        ds = split_by_lists(ds, args.train_list, args.valid_list)
+    else:
+        ds = split_by_ratio(ds, args.valid_fraction, args.seed)
+    written = write_split(ds, args.format or detect_format(args.dataset), overwrite=args.overwrite)
+    sizes = ", ".join(f"{k} {len(v)}" for k, v in ds.splits.items())
+    print(f"split {ds.root}: {sizes}; wrote {', '.join(p.name for p in written)}")
+    return 0
+
+
+# --- stats / show ---------------------------------------------------------------------------
+
+
+def _stats_configure(p: argparse.ArgumentParser) -> None:
+    _add_dataset(p)
+    p.add_argument("--out", type=Path, default=Path("data-stats.png"), help="PNG to write")
+
+
+def _stats_run(args: argparse.Namespace) -> int:
+    from strawpick.datasets.stats import class_stats, format_stats, plot_stats
+
+    ds = _read(args)
+    stats = class_stats(ds)
+    print(format_stats(ds, stats))
+    print(f"wrote {plot_stats(ds, stats, args.out)}")
+    return 0
+
+
+def _show_configure(p: argparse.ArgumentParser) -> None:
+    _add_dataset(p)
+    p.add_argument("--out", type=Path, default=Path("data-show.png"), help="PNG to write")
+    p.add_argument("--max", type=int, default=16, help="images on the sheet")
+    p.add_argument("--split", default="all", help="train, valid or all")
+    p.add_argument("--tile", type=int, default=256, help="tile size in pixels")
+
+
+def _show_run(args: argparse.Namespace) -> int:
+    from strawpick.datasets.show import contact_sheet
+
+    ds = _read(args, args.split)
+    print(f"wrote {contact_sheet(ds, args.out, max_images=args.max, tile=args.tile)}")
+    return 0
+
+
+# --- anchors --------------------------------------------------------------------------------
+
+
+def _anchors_configure(p: argparse.ArgumentParser) -> None:
+    _add_dataset(p)
+    p.add_argument("--cfg", type=Path, required=True, help="darknet cfg to take the sizes from")
+    p.add_argument("--out", type=Path, help="cfg to write with the new anchors (default: print)")
+    p.add_argument("--num-clusters", "-k", type=int, help="number of anchors (default: cfg num)")
+    p.add_argument("--width", type=int, help="network width (default: the cfg's)")
+    p.add_argument("--height", type=int, help="network height (default: the cfg's)")
+    p.add_argument("--split", default="train", help="images to use: train (default) or all")
+    p.add_argument("--seed", type=int, default=0)
+
+
+def _anchors_run(args: argparse.Namespace) -> int:
+    from strawpick.datasets.anchors import calc_anchors, write_cfg_anchors
+    from strawpick.models.cfg import load_cfg
+
+    cfg = load_cfg(args.cfg)
+    ds = _read(args)
+    if args.split != "all" and args.split in ds.splits:
+        ds = ds.subset(args.split)
+    width, height = args.width or cfg.net.width, args.height or cfg.net.height
+    k = args.num_clusters or cfg.yolo_layers[0].num
+    result = calc_anchors(ds, k, width, height, seed=args.seed)
+    print(
+        f"{result.n_boxes} boxes, {k} anchors at {width}x{height} "
+        f"({result.iterations} k-means rounds), avg IoU = {100 * result.avg_iou:.2f} %"
+    )
+    print(f"anchors = {result.cfg_value(width)}")
+    if args.out is not None:
+        print(f"wrote {write_cfg_anchors(args.cfg, args.out, result, width)}")
+    return 0
+
+
+CONVERT = Command(_convert_configure, _guard("convert", _convert_run))
+CHECK = Command(_check_configure, _guard("check", _check_run))
+SPLIT = Command(_split_configure, _guard("split", _split_run))
+STATS = Command(_stats_configure, _guard("stats", _stats_run))
+SHOW = Command(_show_configure, _guard("show", _show_run))
+ANCHORS = Command(_anchors_configure, _guard("anchors", _anchors_run))
