@@ -1,0 +1,48 @@
+# The default picking runtime config (strawpick.runtime.picking_config.PickingConfig).
+# SI units: metres, seconds, radians. The paper's values (Section 2.3), converted from mm.
+method: hybrid            # direct | look_once | hybrid | hybrid_plus
+selection: fewest_obstacles   # fewest_obstacles | lowest
+home: [0.0, 1.2, 0.05]    # joints: theta1 [rad], theta2 [rad], z [m]
+log_path: null            # a JSONL file every pick appends its log to
+gripper:
+  r_gri: 0.0175           # opening radius (35 mm aperture)
+planner:
+  delta: 0.008            # risk circle r_risk = r_gri + delta
+  h_bot: 0.08             # bottom layer height
+  h_top: 0.04             # top layer height
+  bottom_radius_factor: 2.0
+  central_radius_factor: 2.0
+  top_radius_factor: 3.0
+  offset_push: 0.001      # P0, P1 below the target's box bottom
+  low_offset: 0.03        # P1,l below P1
+  group_threshold: 0.010  # Eq. 1
+  step_z: 0.015           # Eq. 2
+  k_central: 1.0          # Eq. 5: drag capped at k r_gri
+  k_top: 2.0
+  zigzag_segments: 4      # look_once only
+control:
+  p0_threshold: 0.010
+  p1_threshold: 0.005
+  gain: 3.0
+  dt: 0.02
+  servo_timeout: 8.0
+  move_timeout: 15.0
+  speed_scale: 0.5
+  max_rounds_stage2: 5
+  max_rounds_stage3: 12
+  detach_down: 0.03
+  approach_below: 0.08
+  gripper_timeout: 3.0
+  waypoint_threshold: 0.005   # hybrid_plus
+  max_repush: 2
+  predict_window: 6
+  predict_horizon: 0.12
+  predict_max_shift: 0.03
+scara:
+  l1: 0.25
+  l2: 0.20
+  theta1_limits: [-2.6, 2.6]
+  theta2_limits: [-2.6, 2.6]
+  z_limits: [0.0, 0.45]
+  max_speed: [1.5, 2.0, 0.15]
+  max_accel: [6.0, 8.0, 1.0]

@@ -1,0 +1,125 @@
+"""The picking runtime's configuration: gripper, planner, control and policy, in SI units.
+
+Frozen dataclasses whose defaults carry the paper's values (Section 2.3), converted once from
+the paper's millimetres to metres. Each is validated in ``__post_init__``; a YAML file is read
+with :func:`load_picking_config` (``configs/runtime.yaml`` is the default), where an unknown key
+or a value outside a field's range (a length given in mm, say) is an error naming the key.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+from strawpick.config import ConfigError, check_range, load_yaml, spec
+from strawpick.runtime.control.kinematics import ScaraConfig
+
+#: The picking policies, chosen by name (see :mod:`strawpick.runtime.control.policies`).
+METHODS: tuple[str, ...] = ("direct", "look_once", "hybrid", "hybrid_plus")
+
+Method = Literal["direct", "look_once", "hybrid", "hybrid_plus"]
+SelectionOrder = Literal["fewest_obstacles", "lowest"]
+
+
+@dataclass(frozen=True)
+class GripperConfig:
+    """The ring gripper: the finger ring's opening radius r_gri (35 mm aperture in the paper)."""
+
+    r_gri: float = spec(0.0175, unit="m", lo=0.003, hi=0.1, help="gripper opening radius")
+
+    def __post_init__(self) -> None:
+        check_range(self)
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """The separation planner's parameters (paper, Section 2.3), metres.
+
+    Layer radii are multiples of r_gri: bottom and central 2 r_gri, top 3 r_gri. ``k_central``
+    and ``k_top`` cap the drag magnitude at k r_gri (Eq. 5).
+    """
+
+    delta: float = spec(0.008, unit="m", lo=0.0, hi=0.05, help="risk circle tolerance")
+    h_bot: float = spec(0.08, unit="m", lo=0.005, hi=0.3, help="bottom layer height")
+    h_top: float = spec(0.04, unit="m", lo=0.005, hi=0.3, help="top layer height")
+    bottom_radius_factor: float = spec(2.0, lo=1.0, hi=5.0, help="r_bot / r_gri")
+    central_radius_factor: float = spec(2.0, lo=1.0, hi=5.0, help="r_cen / r_gri")
+    top_radius_factor: float = spec(3.0, lo=1.0, hi=5.0, help="r_top / r_gri")
+    offset_push: float = spec(0.001, unit="m", lo=0.0, hi=0.02, help="P0, P1 below the target")
+    low_offset: float = spec(0.03, unit="m", lo=0.0, hi=0.1, help="P1,l below P1")
+    group_threshold: float = spec(0.010, unit="m", lo=0.0, hi=0.05, help="Eq. 1 threshold")
+    step_z: float = spec(0.015, unit="m", lo=0.001, hi=0.1, help="Eq. 2 step")
+    k_central: float = spec(1.0, lo=0.0, hi=5.0, help="drag cap / r_gri, central layer")
+    k_top: float = spec(2.0, lo=0.0, hi=5.0, help="drag cap / r_gri, top layer")
+    zigzag_segments: int = spec(4, lo=1, hi=20, help="look_once: linear moves per zig-zag push")
+
+    def __post_init__(self) -> None:
+        check_range(self)
+
+
+@dataclass(frozen=True)
+class ControlConfig:
+    """The hybrid visual controller (paper Fig. 7, Fig. 8) and the motions around it."""
+
+    p0_threshold: float = spec(0.010, unit="m", lo=0.0005, hi=0.05, help="servo settles at P0")
+    p1_threshold: float = spec(0.005, unit="m", lo=0.0005, hi=0.05, help="servo settles at P1")
+    gain: float = spec(3.0, unit="1/s", lo=0.1, hi=50.0, help="proportional gain on joint error")
+    dt: float = spec(0.02, unit="s", lo=0.001, hi=0.5, help="control and polling period")
+    servo_timeout: float = spec(8.0, unit="s", lo=0.1, hi=120.0, help="give up a servo after")
+    move_timeout: float = spec(15.0, unit="s", lo=0.1, hi=120.0, help="give up a move after")
+    speed_scale: float = spec(0.5, lo=0.01, hi=1.0, help="open-loop moves, x the speed limits")
+    max_rounds_stage2: int = spec(5, lo=1, hi=50, help="rounds without the berry inside")
+    max_rounds_stage3: int = spec(12, lo=1, hi=100, help="safety bound on stage-3 rounds")
+    detach_down: float = spec(0.03, unit="m", lo=0.0, hi=0.2, help="move down after closing")
+    approach_below: float = spec(0.08, unit="m", lo=0.0, hi=0.3, help="pre-approach under P0")
+    gripper_timeout: float = spec(3.0, unit="s", lo=0.1, hi=30.0, help="fingers must settle")
+    # hybrid_plus only
+    waypoint_threshold: float = spec(0.005, unit="m", lo=0.0005, hi=0.05, help="closed-loop drag")
+    max_repush: int = spec(2, lo=0, hi=10, help="bottom re-checks after stage 1")
+    predict_window: int = spec(6, lo=2, hi=50, help="snapshots used for motion prediction")
+    predict_horizon: float = spec(0.12, unit="s", lo=0.0, hi=2.0, help="latency to predict over")
+    predict_max_shift: float = spec(0.03, unit="m", lo=0.0, hi=0.2, help="cap on the prediction")
+
+    def __post_init__(self) -> None:
+        check_range(self)
+        if self.p1_threshold > self.p0_threshold:
+            raise ConfigError(
+                f"ControlConfig.p1_threshold = {self.p1_threshold} must not exceed "
+                f"p0_threshold = {self.p0_threshold}"
+            )
+
+
+@dataclass(frozen=True)
+class PickingConfig:
+    """Everything a pick needs: which policy, the gripper, the planner, the control, the arm.
+
+    home: (3,) joints [rad, rad, m] the harvest loop returns to between targets.
+    selection: the target order of :func:`strawpick.runtime.control.selection.select_target`.
+    log_path: a JSONL file every pick appends its log to, or None.
+    """
+
+    method: Method = "hybrid"
+    gripper: GripperConfig = field(default_factory=GripperConfig)
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    control: ControlConfig = field(default_factory=ControlConfig)
+    scara: ScaraConfig = field(default_factory=ScaraConfig)
+    selection: SelectionOrder = "fewest_obstacles"
+    home: tuple[float, float, float] = (0.0, 1.2, 0.05)
+    log_path: Path | None = None
+
+    def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise ConfigError(f"PickingConfig.method = {self.method!r} is not one of {METHODS}")
+        if self.selection not in ("fewest_obstacles", "lowest"):
+            raise ConfigError(f"PickingConfig.selection = {self.selection!r} is not known")
+
+
+def load_picking_config(path: str | Path) -> PickingConfig:
+    """Read a runtime YAML (``configs/runtime.yaml``'s shape) into a :class:`PickingConfig`."""
+    return load_yaml(PickingConfig, path)
+
+
+def default_config_path() -> Path:
+    """The bundled ``configs/runtime.yaml``."""
+    return Path(__file__).resolve().parents[1] / "configs" / "runtime.yaml"
