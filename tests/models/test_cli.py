@@ -1,0 +1,140 @@
+"""The model commands through strawpick.cli.main."""
+
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+import torch
+
+from strawpick import cli
+from strawpick.models.checkpoint import read_checkpoint
+from strawpick.models.zoo import bundled_cfgs, cfg_path, load_names, names_path
+
+MICRO = Path(__file__).resolve().parents[1] / "fixtures" / "darknet" / "micro-yolov4"
+CFG = str(MICRO / "micro-yolov4.cfg")
+WEIGHTS = str(MICRO / "micro-yolov4.weights")
+
+
+def test_bundled_strawberry_cfgs():
+    from strawpick.models.cfg import load_cfg
+    from strawpick.models.summary import layer_table, totals
+
+    assert bundled_cfgs() == ["yolov4-strawberry", "yolov4-tiny-strawberry"]
+    assert load_names(names_path()) == ("ripe", "unripe")
+    for name in bundled_cfgs():
+        cfg = load_cfg(cfg_path(name))
+        net = cfg.net
+        assert (net.width, net.height, net.learning_rate, net.momentum) == (416, 416, 0.001, 0.949)
+        assert (net.max_batches, net.steps, net.policy) == (20000, (16000, 18000), "steps")
+        assert all(y.classes == 2 for y in cfg.yolo_layers)
+        rows = layer_table(cfg)
+        assert all(rows[y.index - 1].output[0] == 21 for y in cfg.yolo_layers)
+    # yolov4-tiny with 2 classes: the same .weights size darknet wrote for its 2-class tiny
+    tiny = totals(layer_table(load_cfg(cfg_path("yolov4-tiny-strawberry"))))
+    assert tiny.weights_bytes == 23_530_556
+    with pytest.raises(KeyError, match="bundled: yolov4-strawberry"):
+        cfg_path("yolov9")
+
+
+def test_info_json(capsys):
+    assert cli.main(["model", "info", "--cfg", "yolov4-tiny-strawberry", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["params"] == 5_876_426 and report["weights_bytes"] == 23_530_556
+    assert len(report["layers"]) == 38 and report["layers"][0]["output"] == [32, 208, 208]
+    assert report["bflops"] == pytest.approx(6.789, abs=1e-3)
+
+
+def test_info_table(capsys):
+    assert cli.main(["model", "info", "--cfg", CFG]) == 0
+    out = capsys.readouterr().out
+    assert "  18 yolo" in out and "Total: 26 layers" in out and "121,820 bytes" in out
+
+
+def test_forward_writes_the_golden_files(tmp_path, capsys):
+    out = tmp_path / "fwd"
+    args = ["model", "forward", "--cfg", CFG, "--weights", WEIGHTS]
+    args += ["--input", str(MICRO / "input_96x64.npy"), "--out", str(out), "--all-layers"]
+    assert cli.main(args) == 0
+    for name in ("yolo0_L018_raw", "yolo0_L018_act", "yolo1_L025_raw", "yolo1_L025_act"):
+        got, want = np.load(out / f"{name}.npy"), np.load(MICRO / f"{name}.npy")
+        assert got.shape == want.shape and np.abs(got - want).max() < 6e-5
+    assert len(list(out.glob("layer_*.npy"))) == 26
+    np.testing.assert_array_equal(
+        np.load(out / "layer_018_yolo.npy"), np.load(out / "yolo0_L018_act.npy")
+    )
+
+
+def test_convert_both_ways_and_cutoff(tmp_path):
+    pt = tmp_path / "micro.pt"
+    assert cli.main(["model", "convert", "--cfg", CFG, "--weights", WEIGHTS, "--out", str(pt)]) == 0
+    data = torch.load(pt, weights_only=True)
+    assert data["format_version"] == read_checkpoint(pt)["format_version"] == 1
+    assert data["cfg_text"] == Path(CFG).read_text()
+    back = tmp_path / "back.weights"
+    assert (
+        cli.main(["model", "convert", "--cfg", CFG, "--checkpoint", str(pt), "--out", str(back)])
+        == 0
+    )
+    assert back.read_bytes() == Path(WEIGHTS).read_bytes()
+    part = tmp_path / "micro.conv.9"
+    args = [
+        "model",
+        "convert",
+        "--cfg",
+        CFG,
+        "--checkpoint",
+        str(pt),
+        "--out",
+        str(part),
+        "--cutoff",
+        "9",
+    ]
+    assert cli.main(args) == 0
+    assert Path(WEIGHTS).read_bytes().startswith(part.read_bytes())
+    pt9 = tmp_path / "micro9.pt"
+    args = [
+        "model",
+        "convert",
+        "--cfg",
+        CFG,
+        "--weights",
+        str(part),
+        "--out",
+        str(pt9),
+        "--cutoff",
+        "9",
+    ]
+    assert cli.main(args) == 0
+    a, b = read_checkpoint(pt)["state_dict"], read_checkpoint(pt9)["state_dict"]
+    torch.testing.assert_close(a["layers.8.conv.weight"], b["layers.8.conv.weight"])
+
+
+def test_detect_writes_images_and_json(tmp_path):
+    image = tmp_path / "berry.png"
+    rng = np.random.default_rng(0)
+    cv2.imwrite(str(image), rng.integers(0, 255, (60, 90, 3), dtype=np.uint8))
+    out = tmp_path / "det"
+    args = [
+        "detect",
+        str(image),
+        "--cfg",
+        CFG,
+        "--weights",
+        WEIGHTS,
+        "--conf",
+        "0.05",
+        "--out",
+        str(out),
+    ]
+    assert cli.main(args + ["--letterbox"]) == 0
+    report = json.loads((out / "detections.json").read_text())
+    assert report["conf"] == 0.05 and report["letterbox"] is True
+    (entry,) = report["images"]
+    assert (entry["width"], entry["height"]) == (90, 60)
+    assert cv2.imread(str(out / "berry.jpg")).shape == (60, 90, 3)
+    for det in entry["detections"]:
+        x1, y1, x2, y2 = det["box_xyxy"]
+        assert 0 <= x1 <= x2 <= 90 and 0 <= y1 <= y2 <= 60
+        assert det["class"] in ("ripe", "unripe") and det["score"] > 0.05
