@@ -148,16 +148,6 @@ def draw_params(
     return AugmentParams(pleft, pright, ptop, pbot, flip, dhue, dsat, dexp)
 
 
-def identity_params(
-    cfg: AugmentConfig | None, image_wh: tuple[int, int], net_wh: tuple[int, int]
-) -> AugmentParams:
-    """No jitter, flip or colour change: a plain resize, or a letterbox when the cfg asks."""
-    plain = AugmentConfig(
-        0.0, 1.0, 1.0, False, 0.0, 1.0, False, False, bool(cfg and cfg.letter_box)
-    )
-    return draw_params(np.random.default_rng(0), plain, image_wh, net_wh)
-
-
 def crop_resize(image: np.ndarray, p: AugmentParams, net_wh: tuple[int, int]) -> np.ndarray:
     """Cut the crop rectangle out of ``image`` (H, W, 3) uint8, the outside filled with the
     image's mean colour, and resize it to ``net_wh`` (bilinear)."""

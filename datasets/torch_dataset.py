@@ -11,8 +11,9 @@ non-persistent loader workers, which copy the dataset at every epoch) or passed 
 ``ds[(i, epoch)]`` or ``ds[(i, epoch, net_w, net_h)]`` (a batch sampler can so change the network
 size for darknet's multi-scale training, ``random=1``, without touching worker state).
 
-Without augmentation the image is resized to the network size, letterboxed when the cfg says
-``letter_box=1`` (darknet's loader geometry with zero jitter).
+Without augmentation the image goes through :func:`strawpick.preprocess.preprocess`, the same
+darknet resize or letterbox (``letter_box=1``) that inference uses, so validation sees exactly
+the pixels the deployed detector sees.
 """
 
 from __future__ import annotations
@@ -23,14 +24,11 @@ import cv2
 import numpy as np
 import torch
 
-from strawpick.datasets.augment import (
-    AugmentConfig,
-    apply_params,
-    draw_params,
-    identity_params,
-)
+from strawpick.datasets.augment import AugmentConfig, apply_params, draw_params
 from strawpick.datasets.mosaic import Tile, draw_cut, mosaic
 from strawpick.datasets.types import DetectionSet
+from strawpick.geometry import clip_boxes_xyxy
+from strawpick.preprocess import boxes_image_to_network, preprocess
 
 Index = int | tuple[int, int] | tuple[int, int, int, int]
 
@@ -94,14 +92,23 @@ class DetectionTorchDataset(torch.utils.data.Dataset):
     def _tile(
         self, index: int, rng: np.random.Generator, net_wh: tuple[int, int], k: int | None
     ) -> Tile:
+        assert self.augment is not None
         image, boxes, classes = self.load(index)
         wh = (image.shape[1], image.shape[0])
-        if self.augment is None:
-            params = identity_params(AugmentConfig(letter_box=self.letter_box), wh, net_wh)
-        else:
-            params = draw_params(rng, self.augment, wh, net_wh, mosaic_index=k)
+        params = draw_params(rng, self.augment, wh, net_wh, mosaic_index=k)
         out, out_boxes, out_classes = apply_params(image, boxes, classes, params, net_wh)
         return Tile(out, out_boxes, out_classes, params, wh)
+
+    def plain(self, index: int, net_wh: tuple[int, int]) -> tuple[torch.Tensor, torch.Tensor]:
+        """Item ``index`` without augmentation: darknet's resize / letterbox, boxes mapped the
+        same way (clipped to the image first)."""
+        image, boxes, classes = self.load(index)
+        pre = preprocess(image, net_wh[0], net_wh[1], self.letter_box)
+        clipped = clip_boxes_xyxy(boxes, image.shape[1], image.shape[0])
+        net_boxes = boxes_image_to_network(clipped, pre.info)
+        keep = (net_boxes[:, 2] > net_boxes[:, 0]) & (net_boxes[:, 3] > net_boxes[:, 1])
+        targets = _targets(net_boxes[keep], classes[keep], net_wh)
+        return torch.from_numpy(pre.tensor), targets
 
     def sample(
         self, index: int, epoch: int, net_wh: tuple[int, int] | None = None
@@ -109,8 +116,10 @@ class DetectionTorchDataset(torch.utils.data.Dataset):
         """Item ``index`` of ``epoch`` as numpy: (H, W, 3) uint8 RGB, (N, 4) xyxy network
         pixels, (N,) classes."""
         net_wh = net_wh or self.net_wh
+        if self.augment is None:
+            raise ValueError("sample() draws augmented items; use plain() without augmentation")
         rng = self.rng(index, epoch)
-        if self.augment is not None and self.augment.mosaic and rng.integers(2):
+        if self.augment.mosaic and rng.integers(2):
             others = rng.integers(0, len(self), size=3)
             cut = draw_cut(rng, net_wh)
             tiles = [
@@ -128,16 +137,14 @@ class DetectionTorchDataset(torch.utils.data.Dataset):
             epoch, index = int(index[1]), int(index[0])
         if not 0 <= index < len(self):
             raise IndexError(f"index {index} outside 0..{len(self) - 1}")
+        if self.augment is None:
+            return self.plain(index, net_wh)
         image, boxes, classes = self.sample(index, epoch, net_wh)
         return to_tensors(image, boxes, classes, net_wh)
 
 
-def to_tensors(
-    image: np.ndarray, boxes_xyxy: np.ndarray, classes: np.ndarray, net_wh: tuple[int, int]
-) -> tuple[torch.Tensor, torch.Tensor]:
-    """(H, W, 3) uint8 -> (3, H, W) float32 / 255; boxes -> (N, 5) [cls, cx, cy, w, h] in 0..1."""
+def _targets(boxes_xyxy: np.ndarray, classes: np.ndarray, net_wh: tuple[int, int]) -> torch.Tensor:
     w, h = net_wh
-    tensor = torch.from_numpy(np.ascontiguousarray(image.transpose(2, 0, 1))).float().div_(255.0)
     b = np.asarray(boxes_xyxy, dtype=np.float64).reshape(-1, 4)
     targets = np.stack(
         [
@@ -149,7 +156,15 @@ def to_tensors(
         ],
         axis=1,
     )
-    return tensor, torch.from_numpy(targets.astype(np.float32))
+    return torch.from_numpy(targets.astype(np.float32))
+
+
+def to_tensors(
+    image: np.ndarray, boxes_xyxy: np.ndarray, classes: np.ndarray, net_wh: tuple[int, int]
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """(H, W, 3) uint8 -> (3, H, W) float32 / 255; boxes -> (N, 5) [cls, cx, cy, w, h] in 0..1."""
+    tensor = torch.from_numpy(np.ascontiguousarray(image.transpose(2, 0, 1))).float().div_(255.0)
+    return tensor, _targets(boxes_xyxy, classes, net_wh)
 
 
 def collate_fn(

@@ -167,7 +167,7 @@ def load(path: Path) -> Loaded:
             boxes, classes, where = _parse_label(text, label, len(names), width, height, issues)
         meta = tuple(meta_all.get(image, ()))
         if meta and len(meta) != len(boxes):
-            msg = f"{image}: {len(meta)} entries for {len(boxes)} boxes"
+            msg = f"{len(meta)} entries for the {len(boxes)} boxes of {label}"
             issues.append(Issue("error", META_FILE, image, msg, "bad-meta"))
             meta = ()
         samples.append(Sample(image, width, height, np.array(boxes), np.array(classes), meta))
