@@ -18,13 +18,14 @@ LEAKY_SLOPE = 0.1
 
 
 def mish(x: torch.Tensor) -> torch.Tensor:
-    """darknet's mish: x * tanh(softplus(x)), softplus(x) = x above 20, exp(x) below -20."""
-    softplus = torch.where(
-        x > MISH_THRESHOLD,
-        x,
-        torch.where(x < -MISH_THRESHOLD, torch.exp(x), torch.log1p(torch.exp(x))),
-    )
-    return x * torch.tanh(softplus)
+    """darknet's mish: x * tanh(softplus(x)), softplus(x) = x above 20, exp(x) below -20.
+
+    torch's fused ``F.mish`` computes log1p(exp(x)) everywhere; above 20 that equals x and
+    below -20 it equals exp(x) to float32 precision (the relative difference is exp(x) / 2 <
+    1e-9), so it is darknet's function in float32, and several times faster than spelling
+    the two thresholds out.
+    """
+    return F.mish(x)
 
 
 def activate(x: torch.Tensor, name: str) -> torch.Tensor:
