@@ -135,3 +135,40 @@ def jacobian(cfg: ScaraConfig, q: np.ndarray) -> np.ndarray:
             [0.0, 0.0, 1.0],
         ]
     )
+
+
+def limit_joint_velocity(cfg: ScaraConfig, q: np.ndarray, qd: np.ndarray, dt: float) -> np.ndarray:
+    """(3,) ``qd`` made safe for one control period ``dt`` [s] starting at joints ``q``.
+
+    First scaled uniformly (keeping its direction) into the speed limits, then each joint
+    clipped so that q + qd dt stays inside the position limits. A joint already outside its
+    limits may only stand still or move back in, at most at its speed limit.
+    """
+    q = np.asarray(q, dtype=np.float64)
+    qd = np.array(qd, dtype=np.float64)
+    speed = cfg.speed
+    ratio = float(np.max(np.abs(qd) / np.maximum(speed, 1e-12)))
+    if ratio > 1.0:
+        qd = qd / ratio
+    lo = np.minimum(np.maximum((cfg.lower - q) / dt, -speed), 0.0)
+    hi = np.maximum(np.minimum((cfg.upper - q) / dt, speed), 0.0)
+    return np.clip(qd, lo, hi)
+
+
+def joint_velocity_command(
+    cfg: ScaraConfig, q: np.ndarray, p_desired: np.ndarray, gain: float, dt: float
+) -> np.ndarray:
+    """(3,) joint speeds [rad/s, rad/s, m/s] that move the tip from FK(q) towards ``p_desired``.
+
+    The paper's stage-1 servo (Fig. 7): the Cartesian error is converted into joint errors
+    through the inverse kinematics (the elbow solution nearest to ``q``), and a proportional
+    controller turns them into speeds: qd = gain (IK(p) - q), never overshooting in one period
+    (gain dt <= 1) and limited by :func:`limit_joint_velocity`. Because both q and IK(p) are
+    inside the joint box, every intermediate command stays inside it too.
+
+    Raises :class:`Unreachable` for a point outside the workspace; nothing is commanded then.
+    """
+    q = np.asarray(q, dtype=np.float64)
+    q_goal = inverse(cfg, p_desired, near=q)
+    k = min(gain, 1.0 / dt)
+    return limit_joint_velocity(cfg, q, k * (q_goal - q), dt)

@@ -1,0 +1,214 @@
+"""The paper's hybrid visual control (Section 2.3, Fig. 7, Fig. 8) and hybrid_plus.
+
+``hybrid``:
+
+- stage 1, closed loop: servo to the newest P0 (re-planned from every snapshot) within 10 mm,
+  then to the newest P1 (the target's newest bottom, no re-planning) within 5 mm, fingers
+  closed; open there. Without a bottom obstacle: servo to P1,l and open (wide when isolated).
+- stage 2, look-and-move: perceive, plan the lowest drag-push round still ahead, run
+  A -> B -> C -> D open loop with the IR sensors polled; when no group is left, rise to the
+  target's top. Done once the tip has passed the central layer with the berry seen inside;
+  after ``max_rounds_stage2`` rounds without it, skip the target.
+- stage 3, look-and-move as stage 2 in the top layer (k = 2), then rise step by step until the
+  berry has passed the cutter or the arm's limit.
+
+``hybrid_plus`` answers the paper's own failure analysis (Table 2, Section 3.2): after stage 1
+it re-checks the bottom layer and pushes again when an obstacle has moved in (failure 4, "one
+push"); it servos to a constant-velocity prediction of the target over the perception latency
+(failure 3, "latency"); and it reaches each drag-push point closed loop, relative to the
+target's newest position (failure 8, "inaccurate drag").
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from strawpick.runtime.control.context import PickAbort, PickContext
+from strawpick.runtime.control.eyes import View
+from strawpick.runtime.control.motion import SensorWatch
+from strawpick.runtime.control.policy import Policy
+from strawpick.runtime.planning.plan import DragPush, Stage1Plan
+from strawpick.runtime.planning.push import low_point, plan_stage1
+from strawpick.runtime.planning.stages import plan_central_rounds, plan_top_round
+from strawpick.types import Box3D
+
+
+class Hybrid(Policy):
+    """The paper's method."""
+
+    name = "hybrid"
+
+    # --- hooks hybrid_plus overrides --------------------------------------------------------
+
+    def target_of(self, ctx: PickContext, view: View) -> Box3D:
+        """The target box the servo aims at (hybrid: the newest view's)."""
+        return view.target
+
+    def run_round(self, ctx: PickContext, rnd: DragPush, view: View, z_done: float) -> SensorWatch:
+        """A -> B -> C -> D open loop (the paper's look-and-move)."""
+        points = [ctx.clip_z(p) for p in rnd.points()]
+        return ctx.motion.move_through(points, ["A", "B", "C", "D"])
+
+    # --- stage 1 -------------------------------------------------------------------------------
+
+    def plan1(self, ctx: PickContext, target: Box3D, view: View) -> Stage1Plan:
+        return plan_stage1(target, view.obstacles, ctx.cfg.gripper, ctx.cfg.planner)
+
+    def stage1(self, ctx: PickContext) -> None:
+        view = ctx.eyes.look()
+        plan = self.plan1(ctx, self.target_of(ctx, view), view)
+        ctx.record_plan(plan)
+        ctx.log.event("stage1", "mode", mode=plan.mode)
+        self.pre_approach(ctx, plan.P0 if plan.P0 is not None else plan.P1)
+        self.push_and_open(ctx, plan)
+
+    def push_and_open(self, ctx: PickContext, plan: Stage1Plan) -> None:
+        """The closed-loop reach of P0 and P1 (or P1,l), then the fingers open."""
+        c = ctx.cfg.control
+        if plan.mode == "push":
+            last = {"P0": plan.P0}
+
+            def goal_p0() -> np.ndarray:
+                view = ctx.eyes.look()
+                newest = self.plan1(ctx, self.target_of(ctx, view), view)
+                if newest.P0 is not None:  # the bottom may have cleared: keep the last P0
+                    last["P0"] = newest.P0
+                assert last["P0"] is not None
+                return ctx.clip_z(last["P0"])
+
+            ctx.sensed(ctx.motion.servo(goal_p0, c.p0_threshold, "P0"))
+            ctx.log.event("stage1", "reached", point="P0", tip=ctx.motion.tip())
+
+            def goal_p1() -> np.ndarray:
+                t = self.target_of(ctx, ctx.eyes.look())
+                off = ctx.cfg.planner.offset_push
+                return ctx.clip_z(t.bottom_center - np.array([0.0, 0.0, off]))
+
+            ctx.sensed(ctx.motion.servo(goal_p1, c.p1_threshold, "P1"))
+        else:
+
+            def goal_low() -> np.ndarray:
+                t = self.target_of(ctx, ctx.eyes.look())
+                return ctx.clip_z(low_point(t, ctx.cfg.planner))
+
+            ctx.sensed(ctx.motion.servo(goal_low, c.p1_threshold, "P1l"))
+        ctx.log.event("stage1", "reached", point="P1", tip=ctx.motion.tip())
+        ctx.motion.open(wide=plan.open_wide)
+
+    # --- stage 2 -------------------------------------------------------------------------------
+
+    def stage2(self, ctx: PickContext) -> None:
+        c, pl = ctx.cfg.control, ctx.cfg.planner
+        z_done = -np.inf
+        while True:
+            view = ctx.eyes.look()
+            tip = ctx.motion.tip()
+            inside = ctx.sensed(SensorWatch()).berry_inside or self.berry_inside(ctx)
+            if inside and tip[2] >= view.target.top_z - c.p1_threshold:
+                ctx.log.event("stage2", "passed_layer", tip=tip)
+                return
+            if ctx.rounds["stage2"] >= c.max_rounds_stage2 and not inside:
+                ctx.log.event("stage2", "skip", rounds=ctx.rounds["stage2"])
+                raise PickAbort("skipped", f"no berry inside after {c.max_rounds_stage2} rounds")
+            ctx.rounds["stage2"] += 1
+            rounds = plan_central_rounds(
+                view.target, view.obstacles, ctx.cfg.gripper, pl, float(tip[2]), z_done
+            )
+            if rounds:
+                rnd = rounds[0]
+                ctx.record_plan(rnd)
+                ctx.log.event("stage2", "round", n=ctx.rounds["stage2"], action="drag_push")
+                ctx.sensed(self.run_round(ctx, rnd, view, z_done))
+                z_done = rnd.end_z
+                continue
+            ctx.log.event("stage2", "round", n=ctx.rounds["stage2"], action="rise")
+            top = view.target.top_z
+            z = top if tip[2] < top - c.p1_threshold else tip[2] + pl.step_z
+            if tip[2] >= ctx.z_max() - 1e-4:
+                ctx.log.event("stage2", "arm_limit", tip=tip)
+                raise PickAbort("arm_limit", "the arm's vertical limit in the central layer")
+            goal = ctx.clip_z(np.array([view.target.center[0], view.target.center[1], z]))
+            ctx.sensed(ctx.motion.move_to(goal, "rise"))
+
+    def berry_inside(self, ctx: PickContext) -> bool:
+        watch = SensorWatch()
+        ctx.motion.poll(watch)
+        return watch.berry_inside
+
+    # --- stage 3 -------------------------------------------------------------------------------
+
+    def stage3(self, ctx: PickContext) -> None:
+        z_done = -np.inf
+        for _ in range(ctx.cfg.control.max_rounds_stage3):
+            view = ctx.eyes.look()
+            tip = ctx.motion.tip()
+            rnd = plan_top_round(
+                view.target, view.obstacles, ctx.cfg.gripper, ctx.cfg.planner, float(tip[2]), z_done
+            )
+            if rnd is None:
+                break
+            ctx.rounds["stage3"] += 1
+            ctx.record_plan(rnd)
+            ctx.log.event("stage3", "round", n=ctx.rounds["stage3"], action="drag_push")
+            ctx.sensed(self.run_round(ctx, rnd, view, z_done))
+            z_done = rnd.end_z
+            if self.passed_cutter(ctx):
+                return
+        view = ctx.eyes.look()
+        self.rise_until_cut(ctx, view.target.center[:2])
+
+
+class HybridPlus(Hybrid):
+    """hybrid + bottom re-check and re-push, motion prediction, closed-loop drag-push."""
+
+    name = "hybrid_plus"
+
+    def target_of(self, ctx: PickContext, view: View) -> Box3D:
+        c = ctx.cfg.control
+        horizon = max(c.predict_horizon, ctx.eyes.latency)
+        return ctx.eyes.predicted(view, ctx.robot.clock.now() + horizon, c.predict_max_shift)
+
+    def stage1(self, ctx: PickContext) -> None:
+        super().stage1(ctx)
+        for _ in range(ctx.cfg.control.max_repush):
+            view = ctx.eyes.look()
+            plan = self.plan1(ctx, self.target_of(ctx, view), view)
+            if plan.mode != "push":
+                return
+            ctx.rounds["stage1"] += 1
+            ctx.log.event("stage1", "repush", n=ctx.rounds["stage1"], obstacles=plan.obstacles)
+            ctx.record_plan(plan)
+            ctx.motion.close()
+            assert plan.P0 is not None
+            # down first, under P0, so the closed fingers come at the obstacle from the side
+            ctx.motion.move_to(ctx.clip_z(plan.P0 - np.array([0.0, 0.0, 0.02])), "repush_below")
+            self.push_and_open(ctx, plan)
+
+    def run_round(self, ctx: PickContext, rnd: DragPush, view: View, z_done: float) -> SensorWatch:
+        """Each of A, B, C, D reached closed loop, re-planned every period from the newest
+        obstacles around the round's starting target (the target itself moves with the
+        gripper during the drag, so it cannot be the reference). When the newest look needs
+        no round any more, the last planned point is kept."""
+        target0, tip_z0 = view.target, float(rnd.A[2])
+        last = dict(zip("ABCD", rnd.points(), strict=True))
+        watch = SensorWatch()
+        for label in "ABCD":
+            ctx.motion.solve(ctx.clip_z(last[label]), label)  # refuse before moving
+
+            def goal(label: str = label) -> np.ndarray:
+                newest = self.replan(ctx, rnd.layer, target0, ctx.eyes.look(), tip_z0, z_done)
+                if newest is not None:
+                    last[label] = dict(zip("ABCD", newest.points(), strict=True))[label]
+                return ctx.clip_z(last[label])
+
+            watch = watch.merge(ctx.motion.servo(goal, ctx.cfg.control.waypoint_threshold, label))
+        return watch
+
+    def replan(
+        self, ctx: PickContext, layer: str, target: Box3D, view: View, tip_z: float, z_done: float
+    ) -> DragPush | None:
+        g, pl = ctx.cfg.gripper, ctx.cfg.planner
+        if layer == "top":
+            return plan_top_round(target, view.obstacles, g, pl, tip_z, z_done)
+        rounds = plan_central_rounds(target, view.obstacles, g, pl, tip_z, z_done)
+        return rounds[0] if rounds else None

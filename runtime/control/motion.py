@@ -1,0 +1,172 @@
+"""Motions over the Arm and Gripper protocols: open-loop moves, the closed-loop servo, fingers.
+
+Every motion is checked before it starts: the goal goes through the inverse kinematics first,
+and an unreachable goal raises :class:`~strawpick.runtime.control.kinematics.Unreachable` with
+nothing commanded. While the arm moves, the gripper's IR sensors are polled every control period
+(the paper's "parallel thread"), each change is logged, and what was seen is returned in a
+:class:`SensorWatch`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from strawpick.runtime.control.kinematics import (
+    ScaraConfig,
+    Unreachable,
+    forward,
+    inverse,
+    joint_velocity_command,
+)
+from strawpick.runtime.control.picklog import PickLog
+from strawpick.runtime.hardware import Arm, Clock, Gripper, GripperState
+from strawpick.runtime.picking_config import ControlConfig
+
+
+class MotionTimeout(RuntimeError):
+    """A move, a servo or the fingers did not finish in time; the arm was stopped."""
+
+
+@dataclass
+class SensorWatch:
+    """What the IR sensors showed at any poll during a motion."""
+
+    berry_inside: bool = False
+    passed_cutter: bool = False
+
+    def merge(self, other: SensorWatch) -> SensorWatch:
+        return SensorWatch(
+            self.berry_inside or other.berry_inside, self.passed_cutter or other.passed_cutter
+        )
+
+
+class Motion:
+    """Drives one arm and gripper; ``stage`` names the stage every log record is tagged with."""
+
+    def __init__(
+        self,
+        arm: Arm,
+        gripper: Gripper,
+        clock: Clock,
+        scara: ScaraConfig,
+        control: ControlConfig,
+        log: PickLog,
+    ) -> None:
+        self.arm, self.gripper, self.clock = arm, gripper, clock
+        self.scara, self.control, self.log = scara, control, log
+        self.stage = "approach"
+        self._last_ir: tuple[bool, bool] | None = None
+
+    # --- state -------------------------------------------------------------------------------
+
+    def q(self) -> np.ndarray:
+        return np.asarray(self.arm.joints().q, dtype=np.float64)
+
+    def tip(self) -> np.ndarray:
+        """(3,) the gripper tip now, arm frame, metres."""
+        return forward(self.scara, self.q())
+
+    def poll(self, watch: SensorWatch) -> GripperState:
+        """Read the gripper, log an IR change, fold the readings into ``watch``."""
+        s = self.gripper.state()
+        ir = (bool(s.berry_inside), bool(s.passed_cutter))
+        if ir != self._last_ir:
+            self.log.add(
+                "sensor", stage=self.stage, berry_inside=ir[0], passed_cutter=ir[1], tip=self.tip()
+            )
+            self._last_ir = ir
+        watch.berry_inside |= ir[0]
+        watch.passed_cutter |= ir[1]
+        return s
+
+    # --- motions -----------------------------------------------------------------------------
+
+    def solve(self, p: np.ndarray, label: str) -> np.ndarray:
+        """Joints for ``p`` near the current ones; logs and re-raises a refusal."""
+        try:
+            return inverse(self.scara, np.asarray(p, dtype=np.float64), near=self.q())
+        except Unreachable as exc:
+            self.log.event(self.stage, "refused", label=label, goal=p, reason=str(exc))
+            raise
+
+    def move_to(self, p: np.ndarray, label: str) -> SensorWatch:
+        """Open-loop point-to-point move to the tip position ``p`` (3,), polling the sensors."""
+        q_goal = self.solve(p, label)
+        self.log.add("command", stage=self.stage, op="move", label=label, goal=p, q=q_goal)
+        self.arm.move_joints(q_goal, self.control.speed_scale)
+        watch = SensorWatch()
+        t0 = self.clock.now()
+        while self.arm.is_moving():
+            self.poll(watch)
+            if self.clock.now() - t0 > self.control.move_timeout:
+                self.arm.stop()
+                self.log.event(self.stage, "timeout", label=label, goal=p)
+                raise MotionTimeout(f"move {label!r} to {np.round(p, 4).tolist()} timed out")
+            self.clock.sleep(self.control.dt)
+        self.poll(watch)
+        return watch
+
+    def move_through(self, points: Sequence[np.ndarray], labels: Sequence[str]) -> SensorWatch:
+        """Open-loop moves through every point in turn (e.g. A -> B -> C -> D)."""
+        for p in points:
+            self.solve(p, "check")  # refuse the whole path before the first motion
+        watch = SensorWatch()
+        for p, label in zip(points, labels, strict=True):
+            watch = watch.merge(self.move_to(p, label))
+        return watch
+
+    def servo(self, goal: Callable[[], np.ndarray], threshold: float, label: str) -> SensorWatch:
+        """Closed loop (paper Fig. 7): ask ``goal`` for the newest desired tip position each
+        period and command proportional joint speeds until the error is below ``threshold``."""
+        watch = SensorWatch()
+        t0 = self.clock.now()
+        zero = np.zeros(3)
+        while True:
+            p = np.asarray(goal(), dtype=np.float64)
+            err = float(np.linalg.norm(p - self.tip()))
+            if err < threshold:
+                self.arm.command_velocity(zero)
+                self.log.add("command", stage=self.stage, op="servo_done", label=label, error=err)
+                break
+            try:
+                qd = joint_velocity_command(
+                    self.scara, self.q(), p, self.control.gain, self.control.dt
+                )
+            except Unreachable as exc:
+                self.arm.command_velocity(zero)
+                self.log.event(self.stage, "refused", label=label, goal=p, reason=str(exc))
+                raise
+            self.arm.command_velocity(qd)
+            self.log.add("command", stage=self.stage, op="servo", label=label, goal=p, qd=qd)
+            self.poll(watch)
+            if self.clock.now() - t0 > self.control.servo_timeout:
+                self.arm.command_velocity(zero)
+                self.log.event(self.stage, "timeout", label=label, goal=p, error=err)
+                raise MotionTimeout(f"servo {label!r} did not settle (error {err:.4f} m)")
+            self.clock.sleep(self.control.dt)
+        self.poll(watch)
+        return watch
+
+    # --- fingers -----------------------------------------------------------------------------
+
+    def _wait_fingers(self, op: str) -> None:
+        t0 = self.clock.now()
+        watch = SensorWatch()
+        self.clock.sleep(self.control.dt)
+        while self.poll(watch).busy:
+            if self.clock.now() - t0 > self.control.gripper_timeout:
+                raise MotionTimeout(f"gripper {op} did not finish")
+            self.clock.sleep(self.control.dt)
+
+    def open(self, wide: bool = False) -> None:
+        self.log.add("command", stage=self.stage, op="open", wide=wide)
+        self.gripper.open(wide)
+        self._wait_fingers("open")
+
+    def close(self) -> None:
+        self.log.add("command", stage=self.stage, op="close")
+        self.gripper.close()
+        self._wait_fingers("close")

@@ -1,0 +1,342 @@
+"""The picking state machine driven by a scripted fake world (pure Python, no simulator).
+
+The fake arm integrates joint motions when the fake clock sleeps; the fake gripper's IR
+sensors look at the truth (the berry is inside when the open ring's tip is under it, past the
+cutter 10 mm above its top); the fake perception reports the truth, or drops the target when a
+script says so. Each test follows one of the paper's sequences.
+"""
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+import pytest
+
+from strawpick.runtime.control.kinematics import ScaraConfig, forward, inverse, within_limits
+from strawpick.runtime.control.picklog import read_jsonl
+from strawpick.runtime.control.state_machine import harvest, pick
+from strawpick.runtime.hardware import GripperState, JointState, Robot
+from strawpick.runtime.picking_config import ControlConfig, PickingConfig
+from strawpick.runtime.planning.stages import plan_scene
+from strawpick.types import Berry3D, Box3D, Snapshot
+
+SCARA = ScaraConfig(z_limits=(0.0, 0.30))
+TARGET = Box3D([0.30, 0.05, 0.20], [0.03, 0.03, 0.04])  # bottom 0.18, top 0.22
+CUTTER = 0.010  # the berry has passed the cutter with the tip 10 mm above its top
+
+
+def berry(dx, dy, low_z, h=0.025):
+    return Box3D([0.30 + dx, 0.05 + dy, low_z + h / 2], [0.025, 0.025, h])
+
+
+@dataclass
+class World:
+    target: Box3D
+    obstacles: list
+    q: np.ndarray = field(default_factory=lambda: inverse(SCARA, [0.30, 0.05, 0.05]))
+    t: float = 0.0
+    goal: np.ndarray | None = None
+    scale: float = 1.0
+    qd: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    opening: float = 0.0
+    busy_until: float = 0.0
+    lose_target_above: float | None = None  # tip height at which tracking drops the target
+    never_enters: bool = False
+    cutter: float = CUTTER
+    on_open: list = field(default_factory=list)  # scripts run when the fingers open
+    moves: list = field(default_factory=list)
+    trace: list = field(default_factory=list)
+    violations: list = field(default_factory=list)
+    opens: list = field(default_factory=list)
+
+    def tip(self):
+        return forward(SCARA, self.q)
+
+    def step(self, dt):
+        if self.goal is not None:
+            delta = self.goal - self.q
+            room = SCARA.speed * self.scale * dt
+            self.q = self.q + np.clip(delta, -room, room)
+            if np.all(np.abs(self.goal - self.q) < 1e-12):
+                self.goal = None
+        else:
+            self.q = self.q + self.qd * dt
+        if not within_limits(SCARA, self.q, tol=1e-9):
+            self.violations.append(self.q.copy())
+        self.obstacles = [self.shoved(b) for b in self.obstacles]
+        self.t += dt
+        self.trace.append(self.tip())
+
+    def shoved(self, b):
+        """An obstacle the fingers touch (the 30 mm under the tip; a ring of the opening radius,
+        or an 8 mm cone when closed) is pushed out to contact distance."""
+        tip = self.tip()
+        off = b.center[:2] - tip[:2]
+        body = self.opening if self.opening > 0 else 0.008
+        d, contact = float(np.hypot(*off)), body + b.size[0] / 2
+        if tip[2] < b.bottom_z or tip[2] - 0.03 > b.top_z or d >= contact:
+            return b
+        direction = off / d if d > 1e-9 else np.array([1.0, 0.0])
+        return Box3D([*(tip[:2] + contact * direction), b.center[2]], b.size)
+
+    def inside(self):
+        tip, t = self.tip(), self.target
+        near = np.hypot(*(tip[:2] - t.center[:2])) < 0.0175
+        return bool(
+            self.opening > 0 and near and tip[2] > t.bottom_z + 0.005 and not self.never_enters
+        )
+
+
+class FakeClock:
+    def __init__(self, world):
+        self.w = world
+
+    def now(self):
+        return self.w.t
+
+    def sleep(self, seconds):
+        self.w.step(seconds)
+
+
+class FakeArm:
+    def __init__(self, world):
+        self.w = world
+
+    def joints(self):
+        return JointState(self.w.q.copy(), np.zeros(3), self.w.t)
+
+    def command_velocity(self, qd):
+        qd = np.asarray(qd, float)
+        if np.any(np.abs(qd) > SCARA.speed + 1e-9):
+            self.w.violations.append(("speed", qd))
+        self.w.goal, self.w.qd = None, qd
+
+    def move_joints(self, q, speed_scale=1.0):
+        if not within_limits(SCARA, q):
+            self.w.violations.append(("goal", q))
+        self.w.moves.append(forward(SCARA, q))
+        self.w.goal, self.w.scale, self.w.qd = np.asarray(q, float), speed_scale, np.zeros(3)
+
+    def is_moving(self):
+        return self.w.goal is not None
+
+    def stop(self):
+        self.w.goal, self.w.qd = None, np.zeros(3)
+
+
+class FakeGripper:
+    def __init__(self, world):
+        self.w = world
+
+    def open(self, wide=False):
+        self.w.opening = 0.025 if wide else 0.0175
+        self.w.opens.append((wide, self.w.tip()))
+        self.w.busy_until = self.w.t + 0.1
+        for script in self.w.on_open:
+            script(self.w)
+
+    def close(self):
+        self.w.opening = 0.0
+        self.w.busy_until = self.w.t + 0.1
+
+    def state(self):
+        inside = self.w.inside()
+        passed = inside and self.w.tip()[2] >= self.w.target.top_z + self.w.cutter
+        busy = self.w.t < self.w.busy_until
+        return GripperState(self.w.opening, inside, passed, busy, self.w.t)
+
+
+class FakePerception:
+    def __init__(self, world):
+        self.w = world
+        self.target_id = None
+
+    def set_target(self, track_id):
+        self.target_id = track_id
+
+    def snapshot(self):
+        w = self.w
+        obstacles = tuple(Berry3D(b, "unripe") for b in w.obstacles)
+        seen = w.lose_target_above is None or w.tip()[2] < w.lose_target_above
+        target = Berry3D(w.target, "ripe", track_id=1)
+        return Snapshot(
+            w.t,
+            (target, *obstacles) if seen else obstacles,
+            target=target if seen and self.target_id == 1 else None,
+            obstacles=obstacles,
+        )
+
+
+def run(world, method="hybrid", **cfg):
+    robot = Robot(FakeArm(world), FakeGripper(world), None, FakeClock(world), np.eye(4))
+    config = PickingConfig(method=method, scara=SCARA, **cfg)
+    result = pick(robot, FakePerception(world), 1, config)
+    assert not world.violations, world.violations[:3]
+    return result
+
+
+def names(result, stage=None):
+    return [e["name"] for e in result.events if stage is None or e["stage"] == stage]
+
+
+def passed_near(world, point, tol):
+    return min(np.linalg.norm(p - point) for p in world.trace) < tol
+
+
+def test_isolated_target_goes_to_p1l_opens_wide_and_detaches():
+    world = World(TARGET, [])
+    r = run(world)
+    assert r.outcome == "picked", r.reason
+    assert r.plans[0]["mode"] == "isolated"
+    (wide, at), *_ = world.opens
+    assert wide and at == pytest.approx([0.30, 0.05, 0.149], abs=0.005)  # P1,l within 5 mm
+    assert [p["stage"] for p in r.plans] == ["stage1"]  # no drag-push anywhere
+    assert names(r, "stage1") == ["stage_entered", "mode", "reached", "stage_left"]
+    assert "passed_layer" in names(r, "stage2") and "cut" in names(r, "detach")
+    cut_z = next(e["tip"][2] for e in r.events if e["name"] == "cut")
+    assert world.tip()[2] == pytest.approx(cut_z - 0.03, abs=1e-6)  # moved down 30 mm
+    assert world.opening == 0.0
+
+
+def test_bottom_obstacle_only_is_pushed_from_p0_to_p1():
+    world = World(TARGET, [berry(-0.015, 0.0, 0.1475)])
+    r = run(world)
+    assert r.outcome == "picked", r.reason
+    s1 = r.plans[0]
+    assert s1["mode"] == "push" and s1["P0"] == pytest.approx([0.335, 0.05, 0.179])
+    reached = [e["point"] for e in r.events if e["name"] == "reached"]
+    assert reached == ["P0", "P1"]
+    assert passed_near(world, np.array(s1["P0"]), 0.010)  # the 10 mm threshold
+    (wide, at), *_ = world.opens
+    assert not wide and at == pytest.approx([0.30, 0.05, 0.179], abs=0.005)
+    assert r.rounds["stage2"] == 1  # one rise through the empty central layer
+
+
+def test_central_group_of_two_gets_one_drag_push():
+    obstacles = [berry(-0.020, 0.005, 0.185), berry(-0.018, -0.012, 0.192)]
+    world = World(TARGET, obstacles)
+    r = run(world)
+    assert r.outcome == "picked", r.reason
+    rounds = [p for p in r.plans if p["stage"] == "stage2"]
+    assert len(rounds) == 1 and rounds[0]["group"] == [0, 1]
+    expected = plan_scene(TARGET, obstacles, PickingConfig().gripper, PickingConfig().planner)
+    for key in "ABCD":
+        assert rounds[0][key] == pytest.approx(getattr(expected.stage2[0], key), abs=1e-6)
+        assert passed_near(world, np.array(rounds[0][key]), 1e-4)  # open loop: exactly there
+    kinds = [e["action"] for e in r.events if e["name"] == "round" and e["stage"] == "stage2"]
+    assert kinds == ["drag_push", "rise"]
+
+
+def test_top_obstacle_gets_a_stage3_drag_push_with_k2():
+    world = World(TARGET, [berry(0.0, 0.02, 0.225)])
+    r = run(world)
+    assert r.outcome == "picked", r.reason
+    (top,) = [p for p in r.plans if p["stage"] == "stage3"]
+    assert top["layer"] == "top" and top["drag"] == pytest.approx([0.0, -0.0055], abs=1e-6)
+    assert passed_near(world, np.array(top["B"]), 1e-4)
+
+
+def test_target_lost_midway_keeps_its_last_position_and_obstacles_update():
+    obstacle = berry(-0.020, 0.005, 0.195)
+    world = World(TARGET, [obstacle], lose_target_above=0.182)
+
+    def move_obstacle(w):  # while the target is lost, the obstacle swings to the other side
+        w.obstacles = [berry(0.020, 0.005, 0.195)]
+
+    world.on_open.append(move_obstacle)
+    r = run(world)
+    assert r.outcome == "picked", r.reason
+    assert "target_lost" in names(r)
+    (rnd,) = [p for p in r.plans if p["stage"] == "stage2"]
+    assert rnd["A"][:2] == pytest.approx([0.30, 0.05])  # the last known centre line
+    assert rnd["drag"][0] < 0  # dragged away from the obstacle's new side (+x)
+    stale = [s for s in r.log.records if s["kind"] == "snapshot" and s["target"] is None]
+    assert stale
+
+
+def test_berry_that_never_enters_is_skipped_after_five_rounds():
+    world = World(TARGET, [berry(-0.020, 0.005, 0.185)], never_enters=True)
+    r = run(world)
+    assert r.outcome == "skipped"
+    assert r.rounds["stage2"] == 5
+    assert names(r, "stage2").count("round") == 5 and "skip" in names(r, "stage2")
+    assert world.opening == 0.0 and world.tip()[2] < TARGET.bottom_z  # retreated and closed
+
+
+def test_arm_limit_in_stage3():
+    world = World(TARGET, [], cutter=0.5)  # the berry never passes the cutter
+    r = run(world)
+    assert r.outcome == "arm_limit" and r.stage == "stage3"
+    assert "arm_limit" in names(r, "stage3")
+    assert max(p[2] for p in world.trace) == pytest.approx(SCARA.z_limits[1])
+    assert "cut" not in names(r)  # never closed on an unchecked berry
+
+
+def test_unreachable_target_is_refused_without_a_motion():
+    far = Box3D([0.60, 0.0, 0.20], [0.03, 0.03, 0.04])
+    world = World(far, [])
+    r = run(world)
+    assert r.outcome == "unreachable"
+    assert "refused" in names(r)
+    assert world.moves == [] and np.all(world.qd == 0)
+
+
+@pytest.mark.parametrize("method", ["direct", "look_once", "hybrid_plus"])
+def test_every_method_picks_a_cluster_with_all_layers(method, tmp_path):
+    obstacles = [berry(-0.015, 0.0, 0.1475), berry(-0.020, 0.005, 0.185), berry(0.0, 0.02, 0.225)]
+    world = World(TARGET, obstacles)
+    r = run(world, method, log_path=tmp_path / "picks.jsonl")
+    assert r.outcome == "picked", r.reason
+    records = read_jsonl(tmp_path / "picks.jsonl")
+    assert records[-1]["kind"] == "result" and records[-1]["method"] == method
+    assert {"event", "snapshot", "plan", "command", "sensor"} <= {x["kind"] for x in records}
+
+
+def test_look_once_perceives_once_and_zigzags():
+    world = World(TARGET, [berry(-0.015, 0.0, 0.1475), berry(-0.020, 0.005, 0.185)])
+    r = run(world, "look_once")
+    assert sum(x["kind"] == "snapshot" for x in r.log.records) == 1
+    plan = r.plans[0]
+    assert len(plan["approach"]) == 1 + PickingConfig().planner.zigzag_segments
+    assert len(plan["central"]) == PickingConfig().planner.zigzag_segments
+
+
+def test_hybrid_plus_pushes_again_when_an_obstacle_moves_in():
+    world = World(TARGET, [berry(-0.015, 0.0, 0.1475)])
+
+    def fall_back(w):
+        if len(w.opens) == 1:  # after the first push the obstacle swings back under the target
+            w.obstacles = [berry(0.012, 0.0, 0.12)]  # below the fingers: untouched
+
+    world.on_open.append(fall_back)
+    r = run(world, "hybrid_plus")
+    assert "repush" in names(r, "stage1")
+    assert len(world.opens) >= 2
+    hybrid = World(TARGET, [berry(-0.015, 0.0, 0.1475)])
+    hybrid.on_open.append(fall_back)
+    assert "repush" not in names(run(hybrid, "hybrid"))
+
+
+def test_hybrid_plus_predicts_a_moving_target():
+    world = World(TARGET, [])
+    velocity = np.array([0.02, 0.0, 0.0])  # 20 mm/s sideways
+    step = world.step
+
+    def moving(dt):
+        step(dt)
+        world.target = Box3D(world.target.center + velocity * dt, world.target.size)
+
+    world.step = moving
+    ctl = replace(ControlConfig(), predict_horizon=0.2)
+    r = run(world, "hybrid_plus", control=ctl)
+    assert r.plans[0]["mode"] == "isolated"
+    # the servo aimed ahead of the target's measured position
+    goals = [c for c in r.log.records if c["kind"] == "command" and c.get("op") == "servo"]
+    snaps = [s for s in r.log.records if s["kind"] == "snapshot"]
+    assert goals[-1]["goal"][0] > snaps[-1]["target"]["center"][0] + 0.001
+
+
+def test_harvest_picks_every_reachable_ripe_berry_once():
+    world = World(TARGET, [])
+    robot = Robot(FakeArm(world), FakeGripper(world), None, FakeClock(world), np.eye(4))
+    results = harvest(robot, FakePerception(world), PickingConfig(scara=SCARA), max_picks=3)
+    assert [r.target_id for r in results] == [1]
