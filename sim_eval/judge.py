@@ -35,6 +35,8 @@ from typing import Any
 
 LAYERS: tuple[str, ...] = ("bottom", "central", "top")
 STEPS: tuple[str, ...] = ("before_separation", "stage1", "stage2", "stage3", "detachment")
+#: Pick outcomes / log events by which the state machine gave up on a target.
+GAVE_UP: frozenset[str] = frozenset({"skipped", "skip", "arm_limit"})
 STAGE_LAYER: Mapping[str, str] = {"stage1": "bottom", "stage2": "central", "stage3": "top"}
 
 #: Table 2's failure reasons: key -> the paper's label.
@@ -238,15 +240,21 @@ def stage_reason(
     stale or wrong -> not updated (6); stage 1 otherwise difficult (1); stages 2-3: it had
     entered and slipped out -> inaccurate drag (8), else pushed up (2) when the state machine
     gave up on it, else inaccurate drag (8).
-    A checkpoint not reached with the target inside and nothing captured (an arm limit, an
-    unreachable point) -> other.
+    A checkpoint not reached with nothing captured: when the state machine gave up on a target
+    that is not inside (skipped after its rounds, the arm's limit) the missed-target rules
+    apply; a target inside that rose -> pushed up (2); any other stop (a timeout, an
+    unreachable point, a target inside at the arm's limit) -> other.
     """
     if cp is None:
         return "other", "no ground truth recorded for this step: " + ",".join(trace.events)
     if cp.captured:
         return _captured_reason(trace, stage, cp, cfg)
-    if not cp.reached and cp.target_inside:
-        return "other", "episode stopped before this step: " + ",".join(trace.events)
+    if not cp.reached:
+        gave_up = any(e in GAVE_UP for e in trace.events)
+        if cp.target_inside or not gave_up:
+            if cp.target_rise > cfg.pushed_up_rise and gave_up:
+                return "pushed_up", f"target rose {cp.target_rise * 1000:.1f} mm"
+            return "other", "episode stopped before this step: " + ",".join(trace.events[:3])
     return _missed_reason(trace, stage, cp, previous, cfg)
 
 

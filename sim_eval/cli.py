@@ -1,0 +1,80 @@
+"""``strawpick sim eval``: the simulated picking evaluation, Table 1 and Table 2 per method.
+
+    strawpick sim eval --suite cluster --methods direct,look_once,hybrid,hybrid_plus \\
+        --perception oracle --workers 2 --out runs/cluster
+
+Writes into ``--out``: ``episodes.jsonl`` (one line per finished episode; rerunning the same
+command resumes), ``report.json`` and ``report.md`` (the tables), ``config.yaml`` (the suite and
+the arguments), and PNG figures. The exit status is 1 when an episode crashed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from strawpick.cli import Command
+from strawpick.runtime.picking_config import METHODS
+from strawpick.sim_eval.parallel import BACKENDS
+from strawpick.sim_eval.suites import PERCEPTIONS, available_suites
+
+
+def _configure(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--suite", required=True, help=f"a suite name ({', '.join(available_suites())}) or YAML"
+    )
+    p.add_argument(
+        "--methods",
+        default=",".join(METHODS),
+        help=f"comma-separated, among {', '.join(METHODS)} (default: all)",
+    )
+    p.add_argument("--perception", choices=PERCEPTIONS, default="oracle")
+    p.add_argument("--model", default=None, help="ONNX bundle for --perception model")
+    p.add_argument("--episodes", type=int, default=None, help="override the suite's count")
+    p.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
+    p.add_argument("--backend", choices=BACKENDS, default="local")
+    p.add_argument("--out", required=True, help="output folder (resumed when it exists)")
+    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.add_argument("--video", type=int, default=0, help="GIFs of the first N episodes")
+    p.add_argument("--quiet", action="store_true", help="no progress bar, no tables printed")
+
+
+def _run(args: argparse.Namespace) -> int:
+    from strawpick.sim_eval.runner import evaluate
+
+    methods = tuple(m.strip() for m in args.methods.split(",") if m.strip())
+    unknown = [m for m in methods if m not in METHODS]
+    if unknown or not methods:
+        print(f"--methods: unknown {unknown}; choose among {', '.join(METHODS)}", file=sys.stderr)
+        return 2
+    if args.perception == "model" and not args.model:
+        print("--perception model needs --model (an exported ONNX bundle)", file=sys.stderr)
+        return 2
+    if args.episodes is not None and args.episodes < 1:
+        print(f"--episodes: expected at least 1, got {args.episodes}", file=sys.stderr)
+        return 2
+    result = evaluate(
+        args.suite,
+        methods,
+        args.perception,
+        args.out,
+        episodes=args.episodes,
+        workers=args.workers,
+        backend=args.backend,
+        model=args.model,
+        figures=not args.no_figures,
+        video=args.video,
+        progress=not args.quiet,
+    )
+    if not args.quiet:
+        print(result.markdown)
+        print(f"wrote {result.out_dir}/report.md, report.json, episodes.jsonl")
+    if result.crashed:
+        print(
+            f"{result.crashed} episode(s) crashed; see 'error' in episodes.jsonl", file=sys.stderr
+        )
+        return 1
+    return 0
+
+
+EVAL = Command(_configure, _run)
