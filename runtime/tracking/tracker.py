@@ -1,0 +1,299 @@
+"""Deep SORT for berries: the multi-target tracker.
+
+Per frame: ``tracker.predict()`` then ``tracker.update(detections, features)``. The update
+keeps the tracked classes (ripe berries by default, as on the robot), drops detections below
+``min_confidence`` and invalid boxes (non-finite, zero or negative size) together with their
+feature rows, then associates in deep_sort's order:
+
+1. the matching cascade over confirmed tracks, most recently seen first, on the appearance
+   cosine distance to each track's gallery, with pairings outside the Mahalanobis gate
+   (chi-square 0.95 quantile, 4 degrees of freedom: 9.4877) forbidden;
+2. IoU matching (``1 - IoU <= max_iou_distance``) for tentative tracks and confirmed tracks
+   that missed only the last frame;
+3. (``recover_from_last_observation``, OC-SORT's observation-centric recovery) IoU between
+   the last observed box of each confirmed track still unmatched and the detections left,
+   inside the Mahalanobis gate: a berry coming out from behind the gripper with a descriptor
+   feature spoilt by the occlusion is picked up where it was last seen;
+4. unmatched tracks are marked missed, unmatched detections start tentative tracks.
+
+Every index this module reports refers to the caller's ``Detections`` as given.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from strawpick.config import check_range, spec
+from strawpick.geometry import xyah_to_xyxy, xyxy_to_xyah
+from strawpick.runtime.threads import limit_blas_threads
+from strawpick.runtime.tracking import iou_matching, linear_assignment
+from strawpick.runtime.tracking.kalman_filter import CHI2INV95, KalmanFilter
+from strawpick.runtime.tracking.nn_matching import NearestNeighborDistanceMetric, normalize_rows
+from strawpick.runtime.tracking.track import Track
+from strawpick.types import Detections
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    """The tracker's parameters; the defaults are the swing-robust model (docs/tracking.md):
+    deep_sort's association with 16 times its velocity noise (0.1 instead of 1/160 of the box
+    height per frame) and OC-SORT's observation-centric recovery.
+
+    :meth:`deep_sort` gives deep_sort's own motion noise without the re-update after a gap.
+    """
+
+    max_cosine_distance: float = spec(0.2, lo=0.0, hi=2.0, help="appearance match ceiling")
+    nn_budget: int | None = spec(100, lo=1, hi=100_000, help="features kept per track")
+    max_iou_distance: float = spec(0.7, lo=0.0, hi=1.0, help="1 - IoU ceiling")
+    max_age: int = spec(30, unit="frames", lo=1, hi=10_000, help="missed frames before delete")
+    n_init: int = spec(3, unit="frames", lo=1, hi=1000, help="hits before confirmation")
+    min_confidence: float = spec(0.7, lo=0.0, hi=1.0, help="detections below are dropped")
+    classes: tuple[int, ...] = spec((0,), lo=0, help="class indices tracked (0: ripe)")
+    gating_threshold: float = spec(CHI2INV95[4], lo=0.0, help="squared Mahalanobis gate")
+    std_weight_position: float = spec(1.0 / 20, lo=1e-6, hi=10.0, help="per pixel of height")
+    std_weight_velocity: float = spec(0.1, lo=1e-6, hi=10.0, help="per pixel of height")
+    recover_from_last_observation: bool = True
+    reupdate_after_gap: bool = False
+    blas_threads: int = spec(1, lo=1, hi=256, help="BLAS/OpenMP threads during update")
+
+    def __post_init__(self) -> None:
+        check_range(self)
+        if not self.classes:
+            raise ValueError("TrackerConfig.classes: at least one class must be tracked")
+
+    @staticmethod
+    def deep_sort(**overrides: object) -> TrackerConfig:
+        """deep_sort as published: velocity noise 1/160 of the height, no OC-SORT stages."""
+        values: dict[str, object] = {
+            "std_weight_velocity": 1.0 / 160,
+            "recover_from_last_observation": False,
+            "reupdate_after_gap": False,
+        }
+        values.update(overrides)
+        return TrackerConfig(**values)  # type: ignore[arg-type]
+
+
+@dataclass(frozen=True)
+class TrackOutput:
+    """One confirmed track in the current frame.
+
+    box_xyxy: (4,) the Kalman-filtered box, pixels. detection_index: index of the matched
+    detection in the caller's Detections this frame, -1 when the track was not matched
+    (then time_since_update > 0 and the box is the prediction).
+    """
+
+    track_id: int
+    box_xyxy: np.ndarray
+    detection_index: int
+    time_since_update: int
+    cls: int
+    score: float
+
+
+class Tracker:
+    """Deep SORT multi-target tracker; the instance owns its id counter (ids start at 1)."""
+
+    def __init__(self, config: TrackerConfig | None = None) -> None:
+        self.config = config or TrackerConfig()
+        c = self.config
+        self.kf = KalmanFilter(c.std_weight_position, c.std_weight_velocity)
+        self.metric = NearestNeighborDistanceMetric(c.max_cosine_distance, c.nn_budget)
+        self.tracks: list[Track] = []
+        self._next_id = 1
+
+    def predict(self) -> None:
+        """Propagate every track one frame; call once per frame before :meth:`update`."""
+        if not self.tracks:
+            return
+        with limit_blas_threads(self.config.blas_threads):
+            means = np.stack([t.mean for t in self.tracks])
+            covs = np.stack([t.covariance for t in self.tracks])
+            means, covs = self.kf.predict_batch(means, covs)
+        for i, track in enumerate(self.tracks):
+            track.set_predicted(means[i], covs[i])
+
+    def update(self, detections: Detections, features: np.ndarray) -> list[TrackOutput]:
+        """Associate this frame's detections and return the tracks matched in it.
+
+        detections: the detector's output for the frame (every class; the tracker keeps its own).
+        features: (N, D) appearance features, row i for detection i (normalised here).
+        """
+        features = np.asarray(features, dtype=np.float64)
+        if features.ndim != 2 or len(features) != len(detections):
+            raise ValueError(
+                f"Tracker.update: features {features.shape} must be (N, D) with "
+                f"N = {len(detections)} detections"
+            )
+        keep = self._valid_indices(detections)
+        boxes = detections.boxes_xyxy[keep].astype(np.float64)
+        feats = normalize_rows(features[keep]).astype(np.float32)
+        xyah = xyxy_to_xyah(boxes)
+        with limit_blas_threads(self.config.blas_threads):
+            matches, unmatched_tracks, unmatched_dets = self._match(boxes, xyah, feats)
+            self._update_matched(matches, xyah, feats, detections.scores, keep)
+            for k in unmatched_tracks:
+                self.tracks[k].mark_missed()
+            for d in unmatched_dets:
+                self._initiate(xyah[d], feats[d], detections, int(keep[d]))
+            self.tracks = [t for t in self.tracks if not t.is_deleted()]
+            self._fit_galleries()
+        return self.outputs()
+
+    def outputs(self, max_time_since_update: int = 0) -> list[TrackOutput]:
+        """Confirmed tracks whose last match is at most ``max_time_since_update`` frames old."""
+        shown = [
+            t
+            for t in self.tracks
+            if t.is_confirmed() and t.time_since_update <= max_time_since_update
+        ]
+        if not shown:
+            return []
+        boxes = xyah_to_xyxy(np.stack([t.mean[:4] for t in shown]))
+        return [
+            TrackOutput(
+                t.track_id, boxes[i], t.detection_index, t.time_since_update, t.cls, t.score
+            )
+            for i, t in enumerate(shown)
+        ]
+
+    # --- internals ------------------------------------------------------------------------
+
+    def _valid_indices(self, detections: Detections) -> np.ndarray:
+        """Indices of the detections the tracker uses: tracked class, confident, valid box."""
+        b = detections.boxes_xyxy
+        ok = np.isin(detections.classes, self.config.classes)
+        ok &= detections.scores >= self.config.min_confidence
+        ok &= np.all(np.isfinite(b), axis=1)
+        ok &= (b[:, 2] > b[:, 0]) & (b[:, 3] > b[:, 1])
+        return np.flatnonzero(ok)
+
+    def _update_matched(
+        self,
+        matches: list[tuple[int, int]],
+        xyah: np.ndarray,
+        feats: np.ndarray,
+        scores: np.ndarray,
+        keep: np.ndarray,
+    ) -> None:
+        """Correct every matched track (at once, or one by one to re-update after a gap)."""
+        if not matches:
+            return
+        reupdate = self.config.reupdate_after_gap
+        single = [(k, d) for k, d in matches if reupdate and self.tracks[k].time_since_update > 1]
+        batch = [
+            (k, d) for k, d in matches if not (reupdate and self.tracks[k].time_since_update > 1)
+        ]
+        for k, d in single:
+            self.tracks[k].update(
+                self.kf, xyah[d], feats[d], float(scores[keep[d]]), int(keep[d]), True
+            )
+        if not batch:
+            return
+        ks, ds = (list(v) for v in zip(*batch, strict=True))
+        means = np.stack([self.tracks[k].mean for k in ks])
+        covs = np.stack([self.tracks[k].covariance for k in ks])
+        means, covs = self.kf.update_batch(means, covs, xyah[ds])
+        for i, (k, d) in enumerate(batch):
+            self.tracks[k].set_updated(
+                means[i], covs[i], xyah[d], feats[d], float(scores[keep[d]]), int(keep[d])
+            )
+
+    def _match(
+        self, boxes: np.ndarray, xyah: np.ndarray, feats: np.ndarray
+    ) -> tuple[list[tuple[int, int]], list[int], list[int]]:
+        c = self.config
+        n_tracks = len(self.tracks)
+        if n_tracks and len(boxes):
+            # every matrix once per frame; the cascade levels and stages index into them
+            means = np.stack([t.mean for t in self.tracks])
+            covs = np.stack([t.covariance for t in self.tracks])
+            gating = self.kf.gating_distance_batch(means, covs, xyah)  # (T, N)
+            appearance = self.metric.distance(
+                feats, [t.track_id for t in self.tracks], gating <= c.gating_threshold
+            )
+        else:
+            gating = appearance = np.zeros((n_tracks, len(boxes)))
+
+        def gated_metric(
+            tracks: Sequence[Track], track_indices: Sequence[int], det_indices: Sequence[int]
+        ) -> np.ndarray:
+            rows, cols = np.ix_(np.asarray(track_indices), np.asarray(det_indices))
+            return linear_assignment.gate_cost_matrix(
+                appearance[rows, cols], gating[rows, cols], c.gating_threshold
+            )
+
+        def iou_metric(
+            tracks: Sequence[Track], track_indices: Sequence[int], det_indices: Sequence[int]
+        ) -> np.ndarray:
+            return iou_matching.iou_cost(tracks, boxes, track_indices, det_indices)
+
+        def last_observation_metric(
+            tracks: Sequence[Track], track_indices: Sequence[int], det_indices: Sequence[int]
+        ) -> np.ndarray:
+            cost = iou_matching.last_observation_iou_cost(tracks, boxes, track_indices, det_indices)
+            rows, cols = np.ix_(np.asarray(track_indices), np.asarray(det_indices))
+            return linear_assignment.gate_cost_matrix(cost, gating[rows, cols], c.gating_threshold)
+
+        confirmed = [i for i, t in enumerate(self.tracks) if t.is_confirmed()]
+        unconfirmed = [i for i, t in enumerate(self.tracks) if not t.is_confirmed()]
+        matches_a, unmatched_a, unmatched_dets = linear_assignment.matching_cascade(
+            gated_metric,
+            c.max_cosine_distance,
+            c.max_age,
+            self.tracks,
+            confirmed,
+            list(range(len(boxes))),
+        )
+        iou_candidates = unconfirmed + [
+            k for k in unmatched_a if self.tracks[k].time_since_update == 1
+        ]
+        unmatched_a = [k for k in unmatched_a if self.tracks[k].time_since_update != 1]
+        matches_b, unmatched_b, unmatched_dets = linear_assignment.min_cost_matching(
+            iou_metric, c.max_iou_distance, self.tracks, iou_candidates, unmatched_dets
+        )
+        matches_c: list[tuple[int, int]] = []
+        unmatched = unmatched_a + unmatched_b
+        if c.recover_from_last_observation:
+            stale = [k for k in unmatched if self.tracks[k].is_confirmed()]
+            matches_c, _, unmatched_dets = linear_assignment.min_cost_matching(
+                last_observation_metric, c.max_iou_distance, self.tracks, stale, unmatched_dets
+            )
+            recovered = {k for k, _ in matches_c}
+            unmatched = [k for k in unmatched if k not in recovered]
+        return matches_a + matches_b + matches_c, unmatched, unmatched_dets
+
+    def _initiate(
+        self, xyah: np.ndarray, feature: np.ndarray, detections: Detections, index: int
+    ) -> None:
+        mean, cov = self.kf.initiate(xyah)
+        self.tracks.append(
+            Track(
+                mean,
+                cov,
+                self._next_id,
+                self.config.n_init,
+                self.config.max_age,
+                feature,
+                int(detections.classes[index]),
+                float(detections.scores[index]),
+                index,
+            )
+        )
+        self._next_id += 1
+
+    def _fit_galleries(self) -> None:
+        """Move each confirmed track's pending features into its gallery, once each."""
+        features: list[np.ndarray] = []
+        targets: list[int] = []
+        for track in self.tracks:
+            if not track.is_confirmed():
+                continue
+            features += track.features
+            targets += [track.track_id] * len(track.features)
+            track.features = []
+        active = [t.track_id for t in self.tracks if t.is_confirmed()]
+        dim = features[0].shape[0] if features else 0
+        self.metric.partial_fit(np.reshape(features, (len(features), dim)), targets, active)

@@ -1,0 +1,52 @@
+"""On swinging berries with occlusions and missed detections, identities stay stable."""
+
+import numpy as np
+import pytest
+
+from strawpick.runtime.tracking.tracker import TrackerConfig
+from strawpick.sim_eval.swing import SwingConfig, generate_swing_sequence
+from strawpick.sim_eval.tracking_eval import FrameBoxes, accumulate, run_tracker, summarize
+
+SWING = SwingConfig(n_berries=8, n_frames=300)
+
+
+def ripe_visible_truth(frames, min_visible=0.5):
+    out = []
+    for i, f in enumerate(frames, start=1):
+        m = (f.gt_classes == 0) & (f.gt_visibility >= min_visible)
+        out.append(FrameBoxes(i, f.gt_ids[m], f.gt_boxes_xyxy[m]))
+    return out
+
+
+@pytest.fixture(scope="module")
+def sequences():
+    return [generate_swing_sequence(SWING, np.random.default_rng(seed)) for seed in (0, 1)]
+
+
+def evaluate(sequences, config):
+    accs = {}
+    for k, frames in enumerate(sequences):
+        hyp = run_tracker(((f.detections, f.features) for f in frames), config)
+        accs[f"seq{k}"] = accumulate(ripe_visible_truth(frames), hyp)
+    return summarize(accs)["OVERALL"]
+
+
+def test_sequences_have_occlusions_and_misses(sequences):
+    frames = sequences[0]
+    hidden = sum(int(np.sum(f.gt_visibility < SWING.min_visible)) for f in frames)
+    truth = sum(len(f.gt_ids) for f in frames)
+    detected = sum(len(f.detections) for f in frames)
+    assert hidden > 0.02 * truth and detected < 0.95 * (truth - hidden)
+
+
+def test_identities_stay_stable_on_swing(sequences):
+    robust = evaluate(sequences, TrackerConfig())
+    assert robust["IDF1"] >= 0.9
+    assert robust["MOTA"] >= 0.8
+
+
+def test_robust_motion_model_beats_deep_sort_noise_on_swing(sequences):
+    robust = evaluate(sequences, TrackerConfig())
+    default = evaluate(sequences, TrackerConfig.deep_sort())
+    assert robust["ID_switches"] < 0.5 * default["ID_switches"]
+    assert robust["IDF1"] > default["IDF1"]
