@@ -47,6 +47,10 @@ class WeightsHeader:
 
     def pack(self) -> bytes:
         fmt = "<iiiQ" if self.seen_bytes == 8 else "<iiiI"
+        if not 0 <= self.seen < 2 ** (8 * self.seen_bytes):
+            raise WeightsError(f"seen={self.seen} does not fit a {self.seen_bytes}-byte header")
+        if not all(0 <= v < 1000 for v in (self.major, self.minor, self.revision)):
+            raise WeightsError(f"version {self.major}.{self.minor}.{self.revision} outside 0..999")
         return struct.pack(fmt, self.major, self.minor, self.revision, self.seen)
 
 

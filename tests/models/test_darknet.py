@@ -123,15 +123,32 @@ def test_route_groups_slice_each_input_separately():
     torch.testing.assert_close(y, torch.cat([x[:, 2:], x[:, 2:]], dim=1))
 
 
-def test_mish_threshold_and_leaky_slope():
+def test_mish_is_darknets_thresholded_mish_and_leaky_slope():
     from strawpick.models.layers import activate
 
-    x = torch.tensor([-30.0, -1.0, 0.0, 1.0, 25.0])
-    m = activate(x, "mish")
-    assert m[4] == pytest.approx(25.0 * np.tanh(25.0))
-    assert m[0] == pytest.approx(-30.0 * np.tanh(np.exp(-30.0)))
-    assert m[3] == pytest.approx(np.tanh(np.log1p(np.e)), rel=1e-6)
-    assert activate(x, "leaky")[1] == pytest.approx(-0.1)
+    x = torch.linspace(-40.0, 40.0, 8001, dtype=torch.float64)
+    softplus = torch.where(x > 20, x, torch.where(x < -20, torch.exp(x), torch.log1p(torch.exp(x))))
+    darknet = (x * torch.tanh(softplus)).float()
+    torch.testing.assert_close(activate(x.float(), "mish"), darknet, atol=2e-6, rtol=1e-6)
+    assert activate(torch.tensor([-1.0]), "leaky").item() == pytest.approx(-0.1)
+    assert activate(torch.tensor([0.3]), "logistic").item() == pytest.approx(1 / (1 + np.exp(-0.3)))
+
+
+def test_heads_agree_with_darknet_meta():
+    folder = FIXTURES / "micro-yolov4"
+    model = Darknet(load_cfg(folder / "micro-yolov4.cfg"))
+    lines = [ln.split() for ln in (folder / "meta.txt").read_text().splitlines()]
+    metas = [ln for ln in lines if ln and ln[0] == "yolo"]
+    assert len(metas) == len(model.heads)
+    for meta, head in zip(metas, model.heads, strict=True):
+        fields = dict(zip(meta[2:14:2], meta[3:15:2], strict=True))
+        assert int(fields["layer"]) == head.index
+        assert (int(fields["h"]), int(fields["w"])) == head.grid
+        assert float(fields["scale_x_y"]) == head.scale_x_y
+        mask = meta[meta.index("mask") + 1 : meta.index("anchors")]
+        assert tuple(int(m) for m in mask) == head.mask
+        anchors = [tuple(float(v) for v in a.split(",")) for a in meta[meta.index("anchors") + 1 :]]
+        assert tuple(anchors) == head.masked_anchors
 
 
 def test_decode_follows_darknet_box_formula():

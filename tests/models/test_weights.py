@@ -143,3 +143,26 @@ def test_random_model_round_trips_through_bytes():
 def test_cutoff_out_of_range():
     with pytest.raises(WeightsError, match="cutoff 99 outside 0..26"):
         darknet_weights_bytes(_model(), cutoff=99)
+
+
+def test_header_that_cannot_be_written():
+    with pytest.raises(WeightsError, match="does not fit a 4-byte header"):
+        WeightsHeader(0, 1, 0, 2**33).pack()
+
+
+def test_checkpoint_round_trip_and_refusals(tmp_path):
+    from strawpick.models.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+
+    model = _model()
+    load_darknet_weights(model, WEIGHTS)
+    path = save_checkpoint(model, tmp_path / "m.pt", seen=640)
+    raw = torch.load(path, weights_only=True)
+    assert set(raw) == {"format", "format_version", "cfg_text", "cfg_source", "seen", "state_dict"}
+    again, seen = load_checkpoint(path)
+    assert seen == 640 and darknet_weights_bytes(again) == WEIGHTS.read_bytes()
+    torch.save({"format": "strawpick.darknet", "format_version": 99}, tmp_path / "new.pt")
+    with pytest.raises(CheckpointError, match="format_version 99"):
+        load_checkpoint(tmp_path / "new.pt")
+    torch.save({"state_dict": {}}, tmp_path / "other.pt")
+    with pytest.raises(CheckpointError, match="not a strawpick.darknet checkpoint"):
+        load_checkpoint(tmp_path / "other.pt")
