@@ -1,0 +1,128 @@
+"""What a detector run is built from: the network, its starting weights, the data splits.
+
+Every check that can fail happens here, before a step is trained: the cfg parses and its
+[yolo] ``classes`` agree with the ``filters`` before them (:mod:`strawpick.models` raises), all
+[yolo] layers have the same class count, the dataset's class count equals it, the splits exist
+and hold images, and the starting weights fit the network.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import torch
+
+from strawpick.config import ConfigError
+from strawpick.datasets import DetectionSet, read_dataset
+from strawpick.datasets.augment import AugmentConfig
+from strawpick.datasets.torch_dataset import DetectionTorchDataset
+from strawpick.datasets.validate import check_classes
+from strawpick.models.cfg import DarknetCfg, load_cfg
+from strawpick.models.darknet import Darknet
+from strawpick.models.weights import WeightsError, load_darknet_weights, read_header
+from strawpick.train.checkpoint import dataset_hash, load_checkpoint
+from strawpick.train.config import TrainConfig
+
+
+def load_network(cfg_path: Path) -> tuple[DarknetCfg, Darknet, int]:
+    """The parsed cfg, the network and its class count (one count for every [yolo])."""
+    cfg = load_cfg(cfg_path)
+    model = Darknet(cfg)  # raises CfgError when a [yolo]'s classes disagree with its filters
+    counts = sorted({h.classes for h in model.heads})
+    if not counts:
+        raise ConfigError(f"{cfg_path}: no [yolo] layer to train")
+    if len(counts) > 1:
+        raise ConfigError(f"{cfg_path}: the [yolo] layers disagree on classes: {counts}")
+    return cfg, model, counts[0]
+
+
+def subset(ds: DetectionSet, split: str, fallback_all: bool) -> DetectionSet:
+    """The samples of ``split`` (all samples when the dataset has no splits and
+    ``fallback_all``)."""
+    if split not in ds.splits:
+        if ds.splits and not fallback_all:
+            raise ConfigError(
+                f"{ds.root}: no split {split!r} (splits: {', '.join(sorted(ds.splits))})"
+            )
+        return ds
+    names = set(ds.splits[split])
+    samples = tuple(s for s in ds.samples if s.image in names)
+    if not samples:
+        raise ConfigError(f"{ds.root}: split {split!r} holds no images")
+    return replace(ds, samples=samples)
+
+
+def load_data(config: TrainConfig, n_classes: int) -> tuple[DetectionSet, DetectionSet, str]:
+    """Train and validation sets (validation falls back to the training set when the dataset
+    has no splits) and the data hash stored in checkpoints."""
+    ds = read_dataset(config.data)
+    check_classes(ds, n_classes, config.cfg)
+    train = subset(ds, config.train_split, fallback_all=True)
+    valid = subset(ds, config.valid_split, fallback_all=True)
+    entries = [
+        (s.image, f"{s.width}x{s.height} {s.boxes_xyxy.round(2).tolist()} {s.classes.tolist()}")
+        for s in ds.samples
+    ]
+    return train, valid, dataset_hash(entries)
+
+
+def train_dataset(
+    ds: DetectionSet, cfg: DarknetCfg, config: TrainConfig, net_wh: tuple[int, int]
+) -> DetectionTorchDataset:
+    """The augmented training dataset with the cfg's [net] augmentation settings."""
+    if not config.augment:
+        return DetectionTorchDataset(
+            ds, *net_wh, None, config.seed, letter_box=bool(cfg.net.letter_box)
+        )
+    overrides = {} if config.mosaic is None else {"mosaic": config.mosaic}
+    aug = AugmentConfig.from_net(cfg.net, cfg.yolo_layers[-1], **overrides)
+    return DetectionTorchDataset(ds, *net_wh, aug, config.seed)
+
+
+def eval_dataset(
+    ds: DetectionSet, cfg: DarknetCfg, net_wh: tuple[int, int]
+) -> DetectionTorchDataset:
+    return DetectionTorchDataset(ds, *net_wh, None, 0, letter_box=bool(cfg.net.letter_box))
+
+
+def weights_cutoff(model: Darknet, path: Path) -> int:
+    """How many leading layers a (possibly partial) darknet .weights file holds."""
+    data_size = path.stat().st_size
+    header = read_header(path.read_bytes()[:20], str(path))
+    total = header.size
+    fits = []
+    for n, row in enumerate(model.table, start=1):
+        total += 4 * row.floats
+        if total == data_size:
+            fits.append(n)
+    if not fits:
+        raise WeightsError(f"{path}: {data_size} bytes fit no leading part of {model.cfg.source}")
+    return fits[0]
+
+
+def load_start_weights(model: Darknet, config: TrainConfig) -> int:
+    """Load ``config.weights`` (darknet .weights, full or partial, or a strawpick checkpoint);
+    freeze the loaded layers when asked. Returns the number of layers loaded."""
+    path = config.weights
+    if path is None:
+        return 0
+    path = Path(path)
+    if path.suffix == ".pt":
+        state = load_checkpoint(path)
+        model.load_state_dict(state["model"])
+        n = len(model.layers)
+    else:
+        n = config.cutoff or weights_cutoff(model, path)
+        load_darknet_weights(model, path, n)
+    if config.freeze:
+        for i, layer in enumerate(model.layers):
+            if i < n:
+                for p in layer.parameters():
+                    p.requires_grad_(False)
+    return n
+
+
+def seed_everything(seed: int) -> None:
+    """The one global seed: torch's initial weights (data randomness is passed explicitly)."""
+    torch.manual_seed(seed)

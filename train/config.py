@@ -1,0 +1,104 @@
+"""The detector training and evaluation configs (frozen, validated, saved with every run).
+
+Every ``None`` means "as the darknet cfg says": batch, subdivisions, learning rate, burn-in,
+max_batches, network size, multi-scale (``random`` of the [yolo] layers).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+from strawpick.config import ConfigError, check_range, spec
+
+Policy = Literal["cfg", "constant", "steps", "sgdr", "cosine"]
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """``strawpick train detector``: what to train, on what, for how long, and how."""
+
+    cfg: Path
+    data: Path
+    out: Path = Path("runs/detector")
+    weights: Path | None = None
+    cutoff: int | None = spec(None, lo=1, help="layers of --weights to load (None: all held)")
+    freeze: bool = False  # freeze the layers loaded from --weights (transfer learning)
+    max_batches: int | None = spec(None, lo=1, help="optimiser steps (darknet iterations)")
+    epochs: int | None = spec(None, lo=1, help="passes over the training images instead")
+    device: str = "cpu"
+    resume: bool = False
+    seed: int = 0
+    batch: int | None = spec(None, lo=1, help="images per optimiser step (all processes)")
+    subdivisions: int | None = spec(None, lo=1, help="mini-batches per step (accumulation)")
+    width: int | None = spec(None, lo=32, hi=4096, unit="px")
+    height: int | None = spec(None, lo=32, hi=4096, unit="px")
+    learning_rate: float | None = spec(None, lo=0.0, hi=1.0)
+    burn_in: int | None = spec(None, lo=0)
+    policy: Policy = "cfg"
+    lr_min: float = spec(1e-5, lo=0.0, hi=1.0, help="sgdr / cosine floor")
+    sgdr_cycle: int = spec(0, lo=0, help="first sgdr cycle in steps (0: max_batches)")
+    sgdr_mult: int = spec(2, lo=1)
+    multiscale: bool | None = None  # None: the cfg's random=1
+    augment: bool = True
+    mosaic: bool | None = None  # None: the cfg's mosaic
+    ema: bool = True
+    ema_decay: float = spec(0.9999, lo=0.0, hi=0.999999)
+    amp: bool = True  # mixed precision, CUDA only
+    bn_momentum: float | None = spec(None, lo=0.0, hi=1.0, help="None: darknet's 0.01")
+    scale_cls: bool = False  # scale class deltas by cls_normalizer (darknet does not)
+    workers: int = spec(2, lo=0, hi=64, help="data loader worker processes")
+    eval_every: int = spec(1000, lo=1, help="steps between evaluations")
+    checkpoint_every: int = spec(100, lo=1, help="steps between last.pt checkpoints")
+    train_split: str = "train"
+    valid_split: str = "valid"
+    conf_thresh: float = spec(0.005, lo=0.0, hi=1.0, help="evaluation score threshold")
+    nms_iou: float = spec(0.45, lo=0.0, hi=1.0)
+    confusion_conf: float = spec(0.7, lo=0.0, hi=1.0, help="the paper's runtime confidence")
+    tensorboard: bool = True
+    progress: bool = True
+
+    def __post_init__(self) -> None:
+        check_range(self)
+        if self.max_batches is not None and self.epochs is not None:
+            raise ConfigError(
+                f"TrainConfig: give max_batches ({self.max_batches}) or epochs "
+                f"({self.epochs}), not both"
+            )
+        if self.freeze and self.weights is None:
+            raise ConfigError("TrainConfig.freeze = True needs weights to freeze")
+        if self.device not in ("cpu", "cuda") and not self.device.startswith("cuda:"):
+            raise ConfigError(f"TrainConfig.device = {self.device!r}: expected cpu or cuda[:N]")
+        for name in ("width", "height"):
+            value = getattr(self, name)
+            if value is not None and value % 32:
+                raise ConfigError(f"TrainConfig.{name} = {value} must be a multiple of 32")
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    """``strawpick eval detector``: a cfg, its weights, a dataset split, and the outputs."""
+
+    cfg: Path
+    weights: Path
+    data: Path
+    out: Path = Path("runs/eval")
+    split: str = "valid"
+    device: str = "cpu"
+    width: int | None = spec(None, lo=32, hi=4096, unit="px")
+    height: int | None = spec(None, lo=32, hi=4096, unit="px")
+    conf_thresh: float = spec(0.005, lo=0.0, hi=1.0)
+    nms_iou: float = spec(0.45, lo=0.0, hi=1.0)
+    confusion_conf: float = spec(0.7, lo=0.0, hi=1.0)
+    batch: int = spec(8, lo=1)
+
+    def __post_init__(self) -> None:
+        check_range(self)
+
+
+def resolve_out(path: Path) -> Path:
+    """The run folder, created."""
+    path = Path(path)
+    path.mkdir(parents=True, exist_ok=True)
+    return path

@@ -1,0 +1,170 @@
+"""Evaluate a detector on a dataset: the same function runs inside training and behind
+``strawpick eval detector``.
+
+Images go through the dataset's own un-augmented geometry (:func:`strawpick.preprocess.preprocess`:
+darknet's resize, or letterbox when the cfg says ``letter_box=1``); boxes come back to the
+original image pixels through the same geometry.
+Detections are darknet's: every box whose ``objectness * class probability`` exceeds
+``conf_thresh`` for some class is one detection of that class, then per-class NMS at
+``nms_iou``.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+from torchvision.ops import batched_nms
+
+from strawpick.datasets.torch_dataset import DetectionTorchDataset, collate_fn
+from strawpick.models.yolo import YoloHead, decode
+from strawpick.preprocess import boxes_network_to_image, letterbox_geometry
+from strawpick.train.metrics import (
+    ClassCurve,
+    GroundTruth,
+    class_curve,
+    coco_map,
+    confusion_matrix,
+    plot_pr_curves,
+)
+from strawpick.types import Detections
+
+
+@dataclass(frozen=True)
+class EvalResult:
+    """Metrics of one evaluation; ``ap50`` per class (nan for a class without boxes)."""
+
+    class_names: tuple[str, ...]
+    ap50: tuple[float, ...]
+    map50: float
+    map50_95: float
+    coco_map50: float
+    confusion: np.ndarray  # (C + 1, C + 1), rows true, columns predicted, last = none
+    curves: tuple[ClassCurve, ...]
+
+    def summary(self) -> dict:
+        """Plain numbers for logs, checkpoints and JSON."""
+        return {
+            "map50": self.map50,
+            "map50_95": self.map50_95,
+            "coco_map50": self.coco_map50,
+            **{f"ap50/{n}": a for n, a in zip(self.class_names, self.ap50, strict=True)},
+        }
+
+
+def to_original_pixels(
+    boxes_net: np.ndarray, image_wh: tuple[int, int], net_wh: tuple[int, int], letter_box: bool
+) -> np.ndarray:
+    """(N, 4) xyxy network pixels -> original image pixels (inverse of the eval geometry)."""
+    info = letterbox_geometry(image_wh[0], image_wh[1], net_wh[0], net_wh[1], letter_box)
+    return boxes_network_to_image(boxes_net, info)
+
+
+def postprocess(
+    raws: list[torch.Tensor],
+    heads: Sequence[YoloHead],
+    net_wh: tuple[int, int],
+    conf_thresh: float,
+    nms_iou: float,
+) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Raw head outputs of a batch -> per image (boxes xyxy network px, scores, classes)."""
+    boxes, obj, cls = decode([r.float() for r in raws], list(heads), *net_wh)
+    results = []
+    for b in range(boxes.shape[0]):
+        scores = obj[b, :, None] * cls[b]  # (N, C)
+        idx, c = torch.nonzero(scores > conf_thresh, as_tuple=True)
+        bx, sc = boxes[b, idx], scores[idx, c]
+        keep = batched_nms(bx, sc, c, nms_iou)
+        results.append(
+            (bx[keep].cpu().numpy(), sc[keep].cpu().numpy(), c[keep].cpu().numpy().astype(np.int64))
+        )
+    return results
+
+
+@torch.no_grad()
+def predict(
+    model: nn.Module,
+    heads: Sequence[YoloHead],
+    tds: DetectionTorchDataset,
+    device: torch.device,
+    conf_thresh: float,
+    nms_iou: float,
+    batch: int = 8,
+) -> list[Detections]:
+    """Detections (original image pixels) for every image of an un-augmented dataset."""
+    was_training = model.training
+    model.eval()
+    dets: list[Detections] = []
+    net_wh = tds.net_wh
+    for start in range(0, len(tds), batch):
+        items = [tds[i] for i in range(start, min(start + batch, len(tds)))]
+        images, _ = collate_fn(items)
+        per_image = postprocess(model(images.to(device)), heads, net_wh, conf_thresh, nms_iou)
+        for k, (bx, sc, c) in enumerate(per_image):
+            s = tds.ds.samples[start + k]
+            orig = to_original_pixels(bx, (s.width, s.height), net_wh, tds.letter_box)
+            dets.append(Detections(orig.astype(np.float32), sc.astype(np.float32), c))
+    model.train(was_training)
+    return dets
+
+
+def ground_truth(tds: DetectionTorchDataset) -> list[GroundTruth]:
+    return [GroundTruth(s.boxes_xyxy, s.classes, s.width, s.height) for s in tds.ds.samples]
+
+
+def evaluate(
+    model: nn.Module,
+    heads: Sequence[YoloHead],
+    tds: DetectionTorchDataset,
+    device: torch.device,
+    conf_thresh: float = 0.005,
+    nms_iou: float = 0.45,
+    confusion_conf: float = 0.7,
+) -> tuple[EvalResult, list[Detections]]:
+    """AP@0.5 per class, mAP@0.5:0.95 (pycocotools), confusion and PR curves on ``tds``."""
+    dets = predict(model, heads, tds, device, conf_thresh, nms_iou)
+    truths = ground_truth(tds)
+    names = tds.ds.class_names
+    curves = tuple(class_curve(dets, truths, c) for c in range(len(names)))
+    ap50 = tuple(c.ap for c in curves)
+    valid = [a for a in ap50 if not np.isnan(a)]
+    map50 = float(np.mean(valid)) if valid else float("nan")
+    map50_95, coco50 = coco_map(dets, truths, len(names))
+    confusion = confusion_matrix(dets, truths, len(names), confusion_conf)
+    return EvalResult(names, ap50, map50, map50_95, coco50, confusion, curves), dets
+
+
+def write_eval_outputs(
+    result: EvalResult, dets: Sequence[Detections], tds: DetectionTorchDataset, out: Path
+) -> dict[str, Path]:
+    """metrics.json, detections.json (original pixels) and pr_curves.png under ``out``."""
+    out.mkdir(parents=True, exist_ok=True)
+    names = result.class_names
+    metrics = {
+        **result.summary(),
+        "confusion": result.confusion.tolist(),
+        "confusion_labels": [*names, "none"],
+        "ap_method": "VOC all-point interpolation, IoU >= 0.5",
+    }
+    paths = {"metrics": out / "metrics.json", "detections": out / "detections.json"}
+    paths["metrics"].write_text(json.dumps(metrics, indent=2))
+    records = []
+    for s, d in zip(tds.ds.samples, dets, strict=True):
+        for b, sc, c in zip(d.boxes_xyxy, d.scores, d.classes, strict=True):
+            records.append(
+                {
+                    "image": s.image,
+                    "class": names[int(c)],
+                    "class_id": int(c),
+                    "score": round(float(sc), 5),
+                    "box_xyxy": [round(float(v), 2) for v in b],
+                }
+            )
+    paths["detections"].write_text(json.dumps(records))
+    paths["pr_curves"] = plot_pr_curves(result.curves, names, out / "pr_curves.png")
+    return paths
