@@ -147,7 +147,9 @@ def test_labelme_size_that_disagrees_with_the_image(make_set):
 
 def test_class_count_against_the_cfg():
     ds = DetectionSet("/data", ("ripe", "unripe", "leaf"), ())
-    with pytest.raises(DatasetError, match=r"3 classes \(ripe, unripe, leaf\) but x.cfg has classes=2"):
+    with pytest.raises(
+        DatasetError, match=r"3 classes \(ripe, unripe, leaf\) but x.cfg has classes=2"
+    ):
         check_classes(ds, 2, "x.cfg")
     check_classes(ds, 3, "x.cfg")
 
@@ -155,7 +157,9 @@ def test_class_count_against_the_cfg():
 def test_fix_writes_a_clean_copy_and_leaves_the_source(make_set, tmp_path):
     ds = make_set("yolo")
     label = ds.root / "images/img_00.txt"
-    label.write_text(label.read_text() + "0 0.95 0.5 0.3 0.2\n1 1.5 0.5 0.2 0.1\n3 0.5 0.5 0.1 0.1\n")
+    label.write_text(
+        label.read_text() + "0 0.95 0.5 0.3 0.2\n1 1.5 0.5 0.2 0.1\n3 0.5 0.5 0.1 0.1\n"
+    )
     before = label.read_text()
     shutil.copy(ds.root / "images/img_01.png", ds.root / "images/dup.png")
     (ds.root / "train.txt").write_text((ds.root / "train.txt").read_text() + "images/dup.png\n")
