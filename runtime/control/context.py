@@ -65,6 +65,16 @@ class PickResult:
     def success(self) -> bool:
         return self.outcome == "picked"
 
+    def stage_times(self) -> dict[str, tuple[float, float | None]]:
+        """stage -> (entered, left) on the robot clock; left is None for the stage it ended in."""
+        times: dict[str, tuple[float, float | None]] = {}
+        for e in self.events:
+            if e["name"] == "stage_entered":
+                times[e["stage"]] = (e["t"], None)
+            elif e["name"] == "stage_left" and e["stage"] in times:
+                times[e["stage"]] = (times[e["stage"]][0], e["t"])
+        return times
+
     def event_names(self) -> list[str]:
         """``"stage:name"`` for every event, in order (e.g. ``"stage2:round"``)."""
         return [f"{e['stage']}:{e['name']}" for e in self.events]
@@ -80,6 +90,7 @@ class PickResult:
             "plans": jsonable(self.plans),
             "events": jsonable(self.events),
             "duration_s": round(self.duration_s, 6),
+            "stage_times": {k: list(v) for k, v in self.stage_times().items()},
         }
 
 

@@ -74,8 +74,8 @@ class Motion:
         s = self.gripper.state()
         ir = (bool(s.berry_inside), bool(s.passed_cutter))
         if ir != self._last_ir:
-            self.log.add(
-                "sensor", stage=self.stage, berry_inside=ir[0], passed_cutter=ir[1], tip=self.tip()
+            self.log.event(
+                self.stage, "ir", berry_inside=ir[0], passed_cutter=ir[1], tip=self.tip()
             )
             self._last_ir = ir
         watch.berry_inside |= ir[0]

@@ -3,14 +3,18 @@
 Each record is one JSON object with ``t`` (the robot clock, seconds), ``kind`` and the kind's
 fields:
 
-- ``event``: ``stage`` and ``name`` (e.g. ``stage_entered``, ``round``, ``target_lost``,
-  ``skip``, ``arm_limit``, ``cut``) plus details.
+- ``event``: ``stage`` and ``name`` plus details. Names: ``pick_started``, ``stage_entered``,
+  ``stage_left``, ``mode`` (stage 1's), ``reached`` (P0, P1), ``repush``, ``round`` (n and
+  action ``drag_push`` or ``rise``), ``passed_layer``, ``ir`` (a change of the gripper's IR
+  readings: ``berry_inside``, ``passed_cutter``, the tip), ``target_lost``, ``target_found``,
+  ``refused`` (an unreachable goal), ``timeout``, ``skip``, ``arm_limit``, ``cut``,
+  ``pick_ended`` (outcome, reason), ``retreat_failed``.
 - ``snapshot``: ``timestamp``, ``target`` (centre, size, track id) or null, ``stale``,
   ``obstacles`` (centre, size, cls), ``latency``.
 - ``plan``: ``stage`` and the plan's own ``to_dict()`` (stage 1 or a drag-push round).
 - ``command``: ``stage``, ``op`` (``move``, ``servo``, ``open``, ``close``, ``stop``) and its
   arguments (joint targets, Cartesian goals, joint speeds).
-- ``sensor``: a change of the gripper's IR readings (``berry_inside``, ``passed_cutter``).
+- ``result``: the pick's :class:`~strawpick.runtime.control.context.PickResult` (last record).
 
 Arrays become lists, so a log replays and plots without this package.
 """

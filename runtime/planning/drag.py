@@ -87,7 +87,7 @@ def ray_circle_intersections(
     c = np.asarray(centers_xy, dtype=np.float64).reshape(-1, 2)
     proj = c @ u  # (N,) u . c
     disc = proj**2 - np.sum(c**2, axis=1) + radius**2
-    hits = []
+    hits: list[float] = []
     for p, d in zip(proj, disc, strict=True):
         if d < 0:
             continue

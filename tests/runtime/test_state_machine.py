@@ -190,7 +190,8 @@ def test_isolated_target_goes_to_p1l_opens_wide_and_detaches():
     (wide, at), *_ = world.opens
     assert wide and at == pytest.approx([0.30, 0.05, 0.149], abs=0.005)  # P1,l within 5 mm
     assert [p["stage"] for p in r.plans] == ["stage1"]  # no drag-push anywhere
-    assert names(r, "stage1") == ["stage_entered", "mode", "reached", "stage_left"]
+    stage1 = [n for n in names(r, "stage1") if n != "ir"]
+    assert stage1 == ["stage_entered", "mode", "reached", "stage_left"]
     assert "passed_layer" in names(r, "stage2") and "cut" in names(r, "detach")
     cut_z = next(e["tip"][2] for e in r.events if e["name"] == "cut")
     assert world.tip()[2] == pytest.approx(cut_z - 0.03, abs=1e-6)  # moved down 30 mm
@@ -288,7 +289,11 @@ def test_every_method_picks_a_cluster_with_all_layers(method, tmp_path):
     assert r.outcome == "picked", r.reason
     records = read_jsonl(tmp_path / "picks.jsonl")
     assert records[-1]["kind"] == "result" and records[-1]["method"] == method
-    assert {"event", "snapshot", "plan", "command", "sensor"} <= {x["kind"] for x in records}
+    assert {"event", "snapshot", "plan", "command"} <= {x["kind"] for x in records}
+    ir = [x for x in records if x.get("name") == "ir"]
+    assert any(x["berry_inside"] for x in ir) and any(x["passed_cutter"] for x in ir)
+    assert not ir[-1]["berry_inside"]  # closed fingers: the fake's sensors see nothing
+    assert set(records[-1]["stage_times"]) == {"stage1", "stage2", "stage3", "detach"}
 
 
 def test_look_once_perceives_once_and_zigzags():
