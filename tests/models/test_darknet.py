@@ -45,6 +45,16 @@ def test_counts_equal_darknet(name):
     assert sum(p.numel() for p in model.parameters()) == params
     stats = sum(b.numel() for n, b in model.named_buffers() if n.endswith(("_mean", "_var")))
     assert 20 + 4 * (params + stats) == nbytes
+    with torch.device("meta"):  # every layer runs, at a non-square size, without data
+        raws = model(torch.empty(1, 3, 192, 320))
+    for raw, head in zip(raws, model.heads, strict=True):
+        assert raw.shape == (
+            1,
+            len(head.mask),
+            5 + head.classes,
+            192 // head.stride,
+            320 // head.stride,
+        )
 
 
 @pytest.mark.parametrize(("name", "bflops"), [("yolov4", 128.459), ("yolov4-tiny", 6.910)])
