@@ -72,8 +72,12 @@ def detect(
         return []
     device = next(model.parameters()).device
     x = torch.from_numpy(np.stack([p.tensor for p in prepared])).to(device)
-    model.eval()
-    boxes, obj, cls = decode(model(x), model.heads, net_w, net_h)
+    was_training = model.training
+    model.eval()  # darknet's inference batch norm: the rolling statistics
+    try:
+        boxes, obj, cls = decode(model(x), model.heads, net_w, net_h)
+    finally:
+        model.train(was_training)
     last = model.heads[-1]
     kind = options.nms_kind or last.nms_kind
     return [
