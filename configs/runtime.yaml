@@ -35,6 +35,7 @@ control:
   gripper_timeout: 3.0
   waypoint_threshold: 0.005   # hybrid_plus
   max_repush: 2
+  repush_drop: 0.02
   predict_window: 6
   predict_horizon: 0.12
   predict_max_shift: 0.03

@@ -77,6 +77,7 @@ class ControlConfig:
     # hybrid_plus only
     waypoint_threshold: float = spec(0.005, unit="m", lo=0.0005, hi=0.05, help="closed-loop drag")
     max_repush: int = spec(2, lo=0, hi=10, help="bottom re-checks after stage 1")
+    repush_drop: float = spec(0.02, unit="m", lo=0.0, hi=0.1, help="under P0 before a re-push")
     predict_window: int = spec(6, lo=2, hi=50, help="snapshots used for motion prediction")
     predict_horizon: float = spec(0.12, unit="s", lo=0.0, hi=2.0, help="latency to predict over")
     predict_max_shift: float = spec(0.03, unit="m", lo=0.0, hi=0.2, help="cap on the prediction")

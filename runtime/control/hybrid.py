@@ -181,7 +181,8 @@ class HybridPlus(Hybrid):
             ctx.motion.close()
             assert plan.P0 is not None
             # down first, under P0, so the closed fingers come at the obstacle from the side
-            ctx.motion.move_to(ctx.clip_z(plan.P0 - np.array([0.0, 0.0, 0.02])), "repush_below")
+            drop = np.array([0.0, 0.0, ctx.cfg.control.repush_drop])
+            ctx.motion.move_to(ctx.clip_z(plan.P0 - drop), "repush_below")
             self.push_and_open(ctx, plan)
 
     def run_round(self, ctx: PickContext, rnd: DragPush, view: View, z_done: float) -> SensorWatch:
@@ -201,7 +202,10 @@ class HybridPlus(Hybrid):
                     last[label] = dict(zip("ABCD", newest.points(), strict=True))[label]
                 return ctx.clip_z(last[label])
 
-            watch = watch.merge(ctx.motion.servo(goal, ctx.cfg.control.waypoint_threshold, label))
+            # a short drag (a few mm) must not count as reached before it starts
+            segment = float(np.linalg.norm(last[label] - ctx.motion.tip()))
+            threshold = min(ctx.cfg.control.waypoint_threshold, max(5e-4, 0.2 * segment))
+            watch = watch.merge(ctx.motion.servo(goal, threshold, label))
         return watch
 
     def replan(

@@ -345,3 +345,14 @@ def test_harvest_picks_every_reachable_ripe_berry_once():
     robot = Robot(FakeArm(world), FakeGripper(world), None, FakeClock(world), np.eye(4))
     results = harvest(robot, FakePerception(world), PickingConfig(scara=SCARA), max_picks=3)
     assert [r.target_id for r in results] == [1]
+
+
+def test_hybrid_plus_reaches_each_drag_push_point_closed_loop():
+    obstacles = [berry(-0.020, 0.005, 0.185), berry(-0.018, -0.012, 0.192)]
+    world = World(TARGET, obstacles)
+    r = run(world, "hybrid_plus")
+    assert r.outcome == "picked", r.reason
+    (rnd, *_) = [p for p in r.plans if p["stage"] == "stage2"]
+    servo_labels = {c["label"] for c in r.log.records if c.get("op") == "servo_done"}
+    assert set("ABCD") <= servo_labels
+    assert passed_near(world, np.array(rnd["B"]), 0.0015)  # the 5 mm drag was not cut short
