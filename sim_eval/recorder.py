@@ -8,8 +8,8 @@ runtime's own calls pass through unchanged; nothing it believes is used to judge
 
 "Inside the gripper" is decided here from geometry, for the target and for obstacles alike: the
 berry's centre lies within the ring's radius (the cavity's when it is larger) of the gripper's
-axis and below the ring plane, above the cavity's floor. Checkpoint times follow
-:mod:`strawpick.sim_eval.judge`.
+axis, below the ring plane and above the cavity's floor (``cavity_depth`` under the cutter).
+Checkpoint times follow :mod:`strawpick.sim_eval.judge`.
 """
 
 from __future__ import annotations
@@ -81,8 +81,9 @@ class Recorder:
     def inside(self, berry: int) -> bool:
         w = self.world
         c, tip = w.berry_center(berry), w.tip()
-        radius = max(w.ring_radius(), w.cfg.gripper.cavity_radius)
-        floor = tip[2] - w.cfg.gripper.cavity_depth
+        g = w.cfg.gripper
+        radius = max(w.ring_radius(), g.cavity_radius)
+        floor = tip[2] + g.cutter_z - g.cavity_depth - 0.005
         return bool(np.hypot(*(c[:2] - tip[:2])) < radius and floor < c[2] < tip[2])
 
     def captured(self) -> tuple[int, ...]:
