@@ -56,7 +56,7 @@ class AugmentConfig:
                 return obj.get(key, default)
             return getattr(obj, key, default)
 
-        values = {
+        values: dict[str, Any] = {
             "hue": float(get(net, "hue", 0.0)),
             "saturation": float(get(net, "saturation", 1.0)),
             "exposure": float(get(net, "exposure", 1.0)),
@@ -185,7 +185,7 @@ def _transforms() -> tuple[type, type]:
     if _CACHE is None:
         import albumentations as A
 
-        class DarknetCrop(A.DualTransform):  # type: ignore[misc, name-defined]
+        class DarknetCrop(A.DualTransform):
             """Crop ``params``' rectangle (padding with the mean colour) and resize to the
             network size; boxes follow."""
 
@@ -209,7 +209,7 @@ def _transforms() -> tuple[type, type]:
             def get_transform_init_args_names(self) -> tuple[str, ...]:
                 return ("crop", "net_wh")
 
-        class DarknetHSV(A.ImageOnlyTransform):  # type: ignore[misc, name-defined]
+        class DarknetHSV(A.ImageOnlyTransform):
             """darknet's hue shift and saturation / exposure scaling."""
 
             def __init__(self, dhue: float, dsat: float, dexp: float) -> None:

@@ -131,16 +131,11 @@ def fix_dataset(
     if not ds.class_names:
         raise ValueError(f"{ds.root}: no class names, nothing to fix against:\n{report.format()}")
     dropped = {i.file for i in report.issues if i.code in _SAMPLE_ERRORS}
+    # every error the copy cannot carry over is listed; box geometry is repaired below
     changes = [
-        f"left out {p}: {i.message}"
+        f"left out {i.file}{':' + i.where if i.where else ''}: {i.message}"
         for i in report.issues
-        for p in [i.file]
-        if i.code in _SAMPLE_ERRORS
-    ]
-    changes += [
-        f"left out {i.file}:{i.where}: {i.message}"
-        for i in report.issues
-        if i.code in {"bad-line", "unknown-class", "not-a-box"}
+        if i.severity == "error" and i.code not in {"outside-image", "zero-area", "not-finite"}
     ]
     label_of = {v: k for k, v in loaded.label_files.items()}
     dropped |= {

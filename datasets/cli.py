@@ -10,8 +10,12 @@ import argparse
 import sys
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from strawpick.cli import Command
+
+if TYPE_CHECKING:
+    from strawpick.datasets.types import DetectionSet
 
 FORMAT_CHOICES = ("yolo", "labelme", "coco")
 _EXPECTED = (ValueError, OSError, KeyError)  # DatasetError, CfgError, ConfigError are ValueErrors
@@ -35,7 +39,7 @@ def _add_dataset(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--format", choices=FORMAT_CHOICES, help="dataset format (default: detect)")
 
 
-def _read(args: argparse.Namespace, split: str = "all"):  # type: ignore[no-untyped-def]
+def _read(args: argparse.Namespace, split: str = "all") -> DetectionSet:
     from strawpick.datasets.formats import read_dataset
 
     ds = read_dataset(args.dataset, args.format)

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from strawpick.datasets.files import relative_inside
+from strawpick.datasets.files import read_json, relative_inside
 from strawpick.datasets.types import DetectionSet, Issue, Loaded, Sample
 
 ANNOTATIONS = "annotations.json"
@@ -46,11 +46,16 @@ def load(path: Path) -> Loaded:
     root = Path(path) if Path(path).is_dir() else ann_path.parent
     rel = relative_inside(root, ann_path) or str(ann_path)
     issues: list[Issue] = []
-    doc = json.loads(ann_path.read_text())
+    doc = read_json(ann_path)
+    if not isinstance(doc, dict):
+        raise ValueError(f"{ann_path}: not a COCO document (expected a JSON object)")
     for key in ("images", "annotations", "categories"):
         if not isinstance(doc.get(key), list):
             _field_error(issues, rel, key, f"missing or not a list: {key!r}", "bad-json")
             doc[key] = []
+    for k, c in enumerate(doc["categories"]):
+        if not isinstance(c, dict) or not isinstance(c.get("id"), int) or "name" not in c:
+            raise ValueError(f"{ann_path}: categories[{k}] needs an integer id and a name: {c!r}")
     cats = sorted(doc["categories"], key=lambda c: c["id"])
     names = tuple(str(c["name"]) for c in cats)
     cat_index = {c["id"]: i for i, c in enumerate(cats)}
@@ -87,7 +92,12 @@ def load(path: Path) -> Loaded:
             msg = f"no annotations for {entry['image']} (empty label)"
             issues.append(Issue("info", rel, entry["image"], msg, "empty-label"))
         for where, ann in entry["anns"]:
-            x, y, w, h = (float(v) for v in ann["bbox"])
+            try:
+                x, y, w, h = (float(v) for v in ann["bbox"])
+            except (KeyError, TypeError, ValueError):
+                msg = f"bbox {ann.get('bbox')!r} is not [x, y, width, height]"
+                _field_error(issues, rel, f"{where}.bbox", msg, "bad-box")
+                continue
             boxes.append([x, y, x + w, y + h])
             classes.append(cat_index[ann["category_id"]])
             metas.append(dict(ann.get("attributes") or {}))
@@ -106,7 +116,8 @@ def load(path: Path) -> Loaded:
 def to_coco(ds: DetectionSet) -> dict[str, Any]:
     """The COCO document of a dataset (image ids and annotation ids from 1, category ids from
     1 in class order)."""
-    images, annotations = [], []
+    images: list[dict[str, Any]] = []
+    annotations: list[dict[str, Any]] = []
     for image_id, s in enumerate(ds.samples, start=1):
         images.append({"id": image_id, "file_name": s.image, "width": s.width, "height": s.height})
         for i, (box, cls) in enumerate(zip(s.boxes_xyxy, s.classes, strict=True)):

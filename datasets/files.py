@@ -10,11 +10,13 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
+import json
 import os
 import shutil
 import tempfile
 from collections.abc import Iterable, Iterator
 from pathlib import Path, PurePosixPath
+from typing import Any
 
 IMAGE_EXTS = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp")
 SPLIT_NAMES = ("train", "valid")
@@ -47,6 +49,24 @@ def image_size(path: Path) -> tuple[int, int]:
         raise
     except Exception as exc:  # PIL raises several types for corrupt files
         raise OSError(f"{path}: not a readable image ({exc})") from None
+
+
+def read_text(path: Path) -> str:
+    """A text file's content; a file that is not UTF-8 text is a ValueError naming it."""
+    try:
+        return Path(path).read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise ValueError(
+            f"{path}: not a UTF-8 text file ({exc.reason} at byte {exc.start})"
+        ) from None
+
+
+def read_json(path: Path) -> Any:
+    """A JSON file's content; invalid JSON is a ValueError naming the file, line and column."""
+    try:
+        return json.loads(read_text(path))
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{path}:{exc.lineno}:{exc.colno}: not valid JSON: {exc.msg}") from None
 
 
 def file_hash(path: Path) -> str:
@@ -100,7 +120,7 @@ def read_split_list(path: Path, root: Path) -> list[tuple[int, str]]:
     """(line number, image path relative to ``root``) for each non-empty line of a list file;
     absolute paths inside ``root`` are made relative, others are kept as given."""
     entries = []
-    for lineno, line in enumerate(path.read_text().splitlines(), start=1):
+    for lineno, line in enumerate(read_text(path).splitlines(), start=1):
         text = line.strip()
         if not text or text.startswith("#"):
             continue

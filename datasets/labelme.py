@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from strawpick.datasets.files import relative_inside
+from strawpick.datasets.files import read_json, read_text, relative_inside
 from strawpick.datasets.types import DetectionSet, Issue, Loaded, Sample
 
 LABELS_FILE = "labels.txt"
@@ -51,9 +51,10 @@ def _shape_meta(shape: dict[str, Any]) -> dict[str, Any]:
 
 def _read_json(path: Path, rel: str, issues: list[Issue]) -> dict[str, Any] | None:
     try:
-        doc = json.loads(path.read_text())
-    except (ValueError, UnicodeDecodeError) as exc:
-        issues.append(Issue("error", rel, "", f"not valid JSON: {exc}", "bad-json"))
+        doc = read_json(path)
+    except ValueError as exc:
+        msg = str(exc).split(": ", 1)[-1]
+        issues.append(Issue("error", rel, "", msg, "bad-json"))
         return None
     if not isinstance(doc, dict) or "shapes" not in doc:
         return None  # some other JSON file (a COCO file, a config): not a labelme annotation
@@ -85,7 +86,7 @@ def load(path: Path) -> Loaded:
     labels_file = root / LABELS_FILE
     fixed_names = None
     if labels_file.is_file():
-        lines = (s.strip() for s in labels_file.read_text().splitlines())
+        lines = (s.strip() for s in read_text(labels_file).splitlines())
         fixed_names = tuple(s for s in lines if s and s not in _SKIP_LABELS)
     docs = []
     for json_path in sorted(root.rglob("*.json")):
@@ -118,7 +119,12 @@ def load(path: Path) -> Loaded:
                 msg = f"unknown class {label!r} (known: {', '.join(names)})"
                 issues.append(Issue("error", rel, f"{loc}.label", msg, "unknown-class"))
                 continue
-            box = _shape_box(shape)
+            try:
+                box = _shape_box(shape)
+            except (TypeError, ValueError):
+                msg = f"points {shape.get('points')!r} are not a list of [x, y]"
+                issues.append(Issue("error", rel, f"{loc}.points", msg, "bad-box"))
+                continue
             if box is None:
                 kind, n = shape.get("shape_type"), len(shape.get("points", []))
                 msg = f"shape_type {kind!r} with {n} points gives no box (not used)"

@@ -24,7 +24,7 @@ def box_issues(loaded: Loaded) -> list[Issue]:
             file, loc = where[i] if i < len(where) else (s.image, f"box {i}")
             box = f"[{x1:.1f}, {y1:.1f}, {x2:.1f}, {y2:.1f}]"
             if not np.all(np.isfinite([x1, y1, x2, y2])):
-                issues.append(Issue("error", file, loc, f"box {box} is not finite", "bad-box"))
+                issues.append(Issue("error", file, loc, f"box {box} is not finite", "not-finite"))
             elif x2 - x1 <= 0 or y2 - y1 <= 0:
                 msg = f"box {box} has zero area"
                 issues.append(Issue("error", file, loc, msg, "zero-area"))

@@ -17,7 +17,7 @@ from pathlib import Path, PurePosixPath
 
 import numpy as np
 
-from strawpick.datasets.files import image_size, list_images, read_split_list
+from strawpick.datasets.files import image_size, list_images, read_json, read_split_list, read_text
 from strawpick.datasets.types import DetectionSet, Issue, Loaded, Sample
 
 META_FILE = "box_meta.json"
@@ -47,7 +47,7 @@ def _alt_label_path(image: str) -> str:
 def read_data_file(path: Path) -> dict[str, str]:
     """``key = value`` lines of a darknet ``.data`` file."""
     options = {}
-    for line in path.read_text().splitlines():
+    for line in read_text(path).splitlines():
         text = line.split("#", 1)[0].strip()
         if "=" in text:
             key, value = text.split("=", 1)
@@ -60,7 +60,7 @@ def _class_names(root: Path, data: dict[str, str], issues: list[Issue]) -> tuple
     for name in candidates:
         path = Path(name) if Path(name).is_absolute() else root / name
         if path.is_file():
-            names = tuple(s.strip() for s in path.read_text().splitlines() if s.strip())
+            names = tuple(s.strip() for s in read_text(path).splitlines() if s.strip())
             if "classes" in data and data["classes"].strip() != str(len(names)):
                 issues.append(
                     Issue(
@@ -137,7 +137,7 @@ def load(path: Path) -> Loaded:
     issues: list[Issue] = []
     names = _class_names(root, data, issues)
     entries, splits = _image_list(root, data)
-    meta_all = json.loads((root / META_FILE).read_text()) if (root / META_FILE).is_file() else {}
+    meta_all = read_json(root / META_FILE) if (root / META_FILE).is_file() else {}
     samples, box_where, label_files = [], {}, {}
     for image, list_file, loc in entries:
         try:
@@ -160,7 +160,11 @@ def load(path: Path) -> Loaded:
             msg = f"no label file {label_path(image)} (trained as background)"
             issues.append(Issue("warning", image, "", msg, "no-label"))
         else:
-            text = (root / label).read_text()
+            try:
+                text = read_text(root / label)
+            except ValueError as exc:
+                issues.append(Issue("error", label, "", str(exc), "bad-line"))
+                continue
             label_files[image] = label
             if not text.strip():
                 issues.append(Issue("info", label, "", "empty label file", "empty-label"))
@@ -179,6 +183,15 @@ def load(path: Path) -> Loaded:
     return Loaded(ds, tuple(issues), box_where, label_files, "yolo")
 
 
+def _looks_like_labels(path: Path) -> bool:
+    """Empty, or every non-empty line five numbers: a label file (a README is not)."""
+    try:
+        lines = [line.split() for line in read_text(path).splitlines() if line.strip()]
+        return all(len(f) == 5 and all(float(v) == float(v) for v in f) for f in lines)
+    except ValueError:
+        return False
+
+
 def _orphan_labels(root: Path, images: set[str], used: set[str], data: dict) -> list[Issue]:
     """Label files whose image does not exist, and images on disk missing from the lists."""
     issues = []
@@ -191,7 +204,7 @@ def _orphan_labels(root: Path, images: set[str], used: set[str], data: dict) -> 
             continue
         stem = str(PurePosixPath(rel).with_suffix(""))
         candidates = {stem, stem.replace("labels", "images"), stem.replace("labels", "JPEGImages")}
-        if not candidates & stems:
+        if not candidates & stems and _looks_like_labels(txt):
             issues.append(Issue("error", rel, "", "label file without an image", "orphan-label"))
     for image in sorted(on_disk - images):
         msg = "image not listed in train.txt / valid.txt"

@@ -192,3 +192,27 @@ def test_cli_check_exit_status(make_set, tmp_path, capsys):
     assert cli.main(["data", "stats", str(ds.root), "--out", str(tmp_path / "s.png")]) == 1
     assert "1 error(s) in the dataset" in capsys.readouterr().err
     assert not (tmp_path / "s.png").exists()
+
+
+def test_malformed_files_are_reported_with_their_place(make_set):
+    lm = make_set("labelme", name="l")
+    (lm.root / "images/img_01.json").write_text('{"shapes": [,]}')
+    [msg] = _messages(check_dataset(lm.root, "labelme"), "bad-json")
+    assert msg.startswith("error: images/img_01.json: not valid JSON")
+    yolo = make_set("yolo", name="y")
+    (yolo.root / "images/img_02.txt").write_bytes(b"\xff\xfe0 0.5")
+    (yolo.root / "images/img_03.txt").write_text("0 0.5 0.5 0.2\n1 a b c d\n")
+    (yolo.root / "README.txt").write_text("how these images were taken\n")
+    report = check_dataset(yolo.root)
+    assert "not a UTF-8 text file" in _messages(report, "bad-line")[0]
+    assert [i.where for i in report.issues if i.code == "bad-line"][1:] == ["line 1", "line 2"]
+    assert not _messages(report, "orphan-label")  # a README is not a label file
+    coco = make_set("coco", name="c")
+    doc = json.loads((coco.root / "annotations.json").read_text())
+    doc["annotations"][2]["bbox"] = [1, 2, "x"]
+    (coco.root / "annotations.json").write_text(json.dumps(doc))
+    [msg] = _messages(check_dataset(coco.root), "bad-box")
+    assert (
+        msg == "error: annotations.json:annotations[2] (id 3).bbox: bbox [1, 2, 'x'] is not "
+        "[x, y, width, height]"
+    )
