@@ -7,6 +7,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -241,7 +242,24 @@ def _run_detect(args: argparse.Namespace) -> int:
     return 0
 
 
-INFO = Command(_configure_info, _run_info)
-FORWARD = Command(_configure_forward, _run_forward)
-CONVERT = Command(_configure_convert, _run_convert)
-DETECT = Command(_configure_detect, _run_detect)
+def _reporting(run: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Namespace], int]:
+    """Bad input (a cfg, weights, checkpoint or image error) -> its message and exit status 2."""
+
+    def wrapped(args: argparse.Namespace) -> int:
+        from strawpick.models.cfg import CfgError
+        from strawpick.models.checkpoint import CheckpointError
+        from strawpick.models.weights import WeightsError
+
+        try:
+            return run(args)
+        except (CfgError, WeightsError, CheckpointError, FileNotFoundError, KeyError) as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+
+    return wrapped
+
+
+INFO = Command(_configure_info, _reporting(_run_info))
+FORWARD = Command(_configure_forward, _reporting(_run_forward))
+CONVERT = Command(_configure_convert, _reporting(_run_convert))
+DETECT = Command(_configure_detect, _reporting(_run_detect))

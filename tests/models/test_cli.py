@@ -138,3 +138,43 @@ def test_detect_writes_images_and_json(tmp_path):
         x1, y1, x2, y2 = det["box_xyxy"]
         assert 0 <= x1 <= x2 <= 90 and 0 <= y1 <= y2 <= 60
         assert det["class"] in ("ripe", "unripe") and det["score"] > 0.05
+
+
+def test_bad_input_is_a_message_not_a_traceback(tmp_path, capsys):
+    bad = tmp_path / "bad.cfg"
+    bad.write_text("[net]\nwidth=32\nheight=32\nchannels=3\n[convolutional]\ndilation=2\n")
+    assert cli.main(["model", "info", "--cfg", str(bad)]) == 2
+    assert "bad.cfg:6: [convolutional] option 'dilation'" in capsys.readouterr().err
+    short = tmp_path / "short.weights"
+    short.write_bytes(Path(WEIGHTS).read_bytes()[:1000])
+    args = [
+        "model",
+        "convert",
+        "--cfg",
+        CFG,
+        "--weights",
+        str(short),
+        "--out",
+        str(tmp_path / "x.pt"),
+    ]
+    assert cli.main(args) == 2
+    assert "1000 bytes, expected 121820" in capsys.readouterr().err
+
+
+def test_forward_reads_a_checkpoint_too(tmp_path):
+    pt = tmp_path / "micro.pt"
+    assert cli.main(["model", "convert", "--cfg", CFG, "--weights", WEIGHTS, "--out", str(pt)]) == 0
+    out = tmp_path / "fwd"
+    args = ["model", "forward", "--cfg", CFG, "--weights", str(pt)]
+    assert cli.main(args + ["--input", str(MICRO / "input_96x64.npy"), "--out", str(out)]) == 0
+    got, want = np.load(out / "yolo1_L025_act.npy"), np.load(MICRO / "yolo1_L025_act.npy")
+    assert np.abs(got - want).max() < 6e-5
+
+
+def test_cli_module_imports_no_torch():
+    import subprocess
+    import sys
+
+    code = "import sys, strawpick.models.cli; print('torch' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
