@@ -17,7 +17,14 @@ from pathlib import Path, PurePosixPath
 
 import numpy as np
 
-from strawpick.datasets.files import image_size, list_images, read_json, read_split_list, read_text
+from strawpick.datasets.files import (
+    image_size,
+    list_images,
+    read_json,
+    read_split_list,
+    read_text,
+    relative_inside,
+)
 from strawpick.datasets.types import DetectionSet, Issue, Loaded, Sample
 
 META_FILE = "box_meta.json"
@@ -76,22 +83,47 @@ def _class_names(root: Path, data: dict[str, str], issues: list[Issue]) -> tuple
     return ()
 
 
-def _image_list(root: Path, data: dict[str, str]) -> tuple[list[tuple[str, str, str]], dict]:
+def _resolve(root: Path, text: str) -> tuple[str | None, bool]:
+    """A path from ``obj.data`` or a list file as (path relative to the root, inside root).
+
+    Relative paths are tried against the root, then against its parent folders (darknet reads
+    them relative to the folder it runs in, usually the one above the data folder).
+    """
+    p = Path(text)
+    candidates = [p] if p.is_absolute() else [root / p, *(a / p for a in list(root.parents)[:3])]
+    for candidate in candidates:
+        rel = relative_inside(root, candidate)
+        if candidate.exists() and rel is not None:
+            return rel, True
+    rel = relative_inside(root, candidates[0])
+    return (rel, True) if rel is not None else (None, False)
+
+
+def _image_list(
+    root: Path, data: dict[str, str], issues: list[Issue]
+) -> tuple[list[tuple[str, str, str]], dict[str, tuple[str, ...]]]:
     """[(image, list file, line)] and splits; all images under the root when there is no list."""
-    entries: list[tuple[str, str, str]] = []
+    entries: dict[str, tuple[str, str, str]] = {}
     splits: dict[str, tuple[str, ...]] = {}
     for split in ("train", "valid"):
-        name = data.get(split, f"{split}.txt")
-        path = Path(name) if Path(name).is_absolute() else root / name
-        if not path.is_file() or (split == "valid" and data.get("valid") == data.get("train")):
+        list_rel, _ = _resolve(root, data.get(split, f"{split}.txt"))
+        if list_rel is None or not (root / list_rel).is_file():
             continue
-        listed = read_split_list(path, root)
-        splits[split] = tuple(dict.fromkeys(p for _, p in listed))
-        entries += [(p, path.name, f"line {n}") for n, p in listed]
-    if not entries:
-        entries = [(p, "", "") for p in list_images(root)]
-    unique = list({e[0]: e for e in reversed(entries)}.values())[::-1]
-    return unique, splits
+        if split == "valid" and data.get("valid") == data.get("train"):
+            continue
+        kept = []
+        for lineno, text in read_split_list(root / list_rel, root):
+            image, inside = _resolve(root, text)
+            if image is None or not inside:
+                msg = f"image path {text!r} points outside the dataset folder (refused)"
+                issues.append(Issue("error", list_rel, f"line {lineno}", msg, "outside-root"))
+                continue
+            entries.setdefault(image, (image, list_rel, f"line {lineno}"))
+            kept.append(image)
+        splits[split] = tuple(dict.fromkeys(kept))
+    if not entries and not splits:
+        return [(p, "", "") for p in list_images(root)], splits
+    return list(entries.values()), splits
 
 
 def _parse_label(
@@ -136,7 +168,7 @@ def load(path: Path) -> Loaded:
     data = read_data_file(data_file) if data_file.is_file() else {}
     issues: list[Issue] = []
     names = _class_names(root, data, issues)
-    entries, splits = _image_list(root, data)
+    entries, splits = _image_list(root, data, issues)
     meta_all = read_json(root / META_FILE) if (root / META_FILE).is_file() else {}
     samples, box_where, label_files = [], {}, {}
     for image, list_file, loc in entries:

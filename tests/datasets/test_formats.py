@@ -170,3 +170,19 @@ def test_read_refuses_a_dataset_with_errors(make_set):
     label.write_text(label.read_text() + "5 0.5 0.5 0.1 0.1\n")
     with pytest.raises(DatasetError, match=r"images/img_00.txt:line 2: unknown class 5"):
         read_dataset(ds.root, "yolo")
+
+
+def test_yolo_lists_with_darknet_style_and_outside_paths(tmp_path, make_set):
+    ds = make_set("yolo", n=3, name="data")  # the dataset at <tmp>/data, darknet runs in <tmp>
+    images = [s.image for s in ds.samples]
+    (ds.root / "train.txt").write_text(f"data/{images[0]}\n{ds.root / images[1]}\n{images[2]}\n")
+    assert [s.image for s in read_dataset(ds.root, "yolo").samples] == images
+    (tmp_path / "other.png").write_bytes((ds.root / images[0]).read_bytes())
+    (ds.root / "train.txt").write_text(f"{images[0]}\n{tmp_path / 'other.png'}\n../other.png\n")
+    with pytest.raises(DatasetError) as err:
+        read_dataset(ds.root, "yolo")
+    refused = [i for i in err.value.issues if i.code == "outside-root"]
+    assert [(i.file, i.where) for i in refused] == [
+        ("train.txt", "line 2"),
+        ("train.txt", "line 3"),
+    ]
