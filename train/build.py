@@ -8,7 +8,6 @@ and hold images, and the starting weights fit the network.
 
 from __future__ import annotations
 
-from dataclasses import replace
 from pathlib import Path
 
 import torch
@@ -38,19 +37,17 @@ def load_network(cfg_path: Path) -> tuple[DarknetCfg, Darknet, int]:
 
 
 def subset(ds: DetectionSet, split: str, fallback_all: bool) -> DetectionSet:
-    """The samples of ``split`` (all samples when the dataset has no splits and
-    ``fallback_all``)."""
-    if split not in ds.splits:
-        if ds.splits and not fallback_all:
-            raise ConfigError(
-                f"{ds.root}: no split {split!r} (splits: {', '.join(sorted(ds.splits))})"
-            )
-        return ds
-    names = set(ds.splits[split])
-    samples = tuple(s for s in ds.samples if s.image in names)
-    if not samples:
+    """The samples of ``split``; a dataset without that split gives all its samples when
+    ``fallback_all`` (a folder with no train.txt / valid.txt trains and validates on all)."""
+    if split not in ds.splits and fallback_all:
+        return ds.subset("all")
+    try:
+        part = ds.subset(split)
+    except KeyError as exc:
+        raise ConfigError(str(exc.args[0])) from None
+    if not part.samples:
         raise ConfigError(f"{ds.root}: split {split!r} holds no images")
-    return replace(ds, samples=samples)
+    return part
 
 
 def load_data(config: TrainConfig, n_classes: int) -> tuple[DetectionSet, DetectionSet, str]:

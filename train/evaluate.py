@@ -21,9 +21,15 @@ import torch
 from torch import nn
 from torchvision.ops import batched_nms
 
+from strawpick.datasets import read_dataset
 from strawpick.datasets.torch_dataset import DetectionTorchDataset, collate_fn
+from strawpick.datasets.validate import check_classes
+from strawpick.models.weights import load_darknet_weights
 from strawpick.models.yolo import YoloHead, decode
 from strawpick.preprocess import boxes_network_to_image, letterbox_geometry
+from strawpick.train import build
+from strawpick.train.checkpoint import load_checkpoint
+from strawpick.train.config import EvalConfig
 from strawpick.train.metrics import (
     ClassCurve,
     GroundTruth,
@@ -168,3 +174,32 @@ def write_eval_outputs(
     paths["detections"].write_text(json.dumps(records))
     paths["pr_curves"] = plot_pr_curves(result.curves, names, out / "pr_curves.png")
     return paths
+
+
+def load_model_weights(model: nn.Module, path: Path) -> None:
+    """Weights from a strawpick checkpoint (``.pt``: the EMA weights when it holds them) or a
+    darknet ``.weights`` file."""
+    if path.suffix == ".pt":
+        state = load_checkpoint(path)
+        ema = state.get("ema") or {}
+        model.load_state_dict(ema["module"] if ema else state["model"])
+    else:
+        load_darknet_weights(model, path)  # type: ignore[arg-type]
+
+
+def eval_detector(config: EvalConfig) -> tuple[EvalResult, dict[str, Path]]:
+    """``strawpick eval detector``: evaluate ``config.weights`` on a dataset split and write
+    metrics.json, detections.json and pr_curves.png into ``config.out``."""
+    cfg, model, n_classes = build.load_network(config.cfg)
+    ds = read_dataset(config.data)
+    check_classes(ds, n_classes, config.cfg)
+    ds = build.subset(ds, config.split, fallback_all=True)
+    load_model_weights(model, Path(config.weights))
+    device = torch.device(config.device)
+    model.to(device)
+    net_wh = (config.width or cfg.net.width, config.height or cfg.net.height)
+    tds = build.eval_dataset(ds, cfg, net_wh)
+    result, dets = evaluate(
+        model, model.heads, tds, device, config.conf_thresh, config.nms_iou, config.confusion_conf
+    )
+    return result, write_eval_outputs(result, dets, tds, Path(config.out))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import cv2
@@ -75,4 +76,17 @@ def write_synthetic(
 
 @pytest.fixture
 def synthetic(tmp_path: Path) -> Path:
+    """A 4-image synthetic dataset in ``tmp_path / "data"``."""
     return write_synthetic(tmp_path / "data")
+
+
+@pytest.fixture
+def make_data() -> Callable[..., Path]:
+    """``write_synthetic`` for tests that need other sizes or seeds."""
+    return write_synthetic
+
+
+@pytest.fixture
+def make_cfg() -> Callable[..., Path]:
+    """``micro_cfg``: the micro-yolov4 fixture cfg with [net] options replaced."""
+    return micro_cfg

@@ -1,0 +1,113 @@
+"""``strawpick train detector`` and ``strawpick eval detector``: thin wrappers over
+:func:`strawpick.train.detector.train_detector` and :func:`strawpick.train.evaluate.eval_detector`.
+
+Training under ``torchrun`` (several processes, DDP) is the same command:
+``torchrun --nproc_per_node=4 -m strawpick.cli train detector --cfg ... --data ...``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from strawpick.cli import Command
+
+_EXPECTED = (ValueError, OSError, KeyError)  # ConfigError, CfgError, DatasetError, WeightsError
+
+
+def _train_configure(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--cfg", type=Path, required=True, help="darknet cfg")
+    p.add_argument("--data", type=Path, required=True, help="dataset folder or obj.data")
+    p.add_argument("--weights", type=Path, help="start: darknet .weights (partial ok) or .pt")
+    p.add_argument("--cutoff", type=int, help="load only the first N layers of --weights")
+    p.add_argument("--freeze", action="store_true", help="freeze the layers loaded from --weights")
+    length = p.add_mutually_exclusive_group()
+    length.add_argument("--max-batches", type=int, help="optimiser steps (default: the cfg's)")
+    length.add_argument("--epochs", type=int, help="passes over the training images")
+    p.add_argument("--device", default="cpu", help="cpu, cuda or cuda:N")
+    p.add_argument("--out", type=Path, default=Path("runs/detector"), help="run folder")
+    p.add_argument("--resume", action="store_true", help="continue the run in --out exactly")
+    p.add_argument("--config", type=Path, help="YAML with more TrainConfig fields")
+    p.add_argument("--workers", type=int, help="data loader workers (default 2)")
+    p.add_argument("--eval-every", type=int, help="steps between evaluations (default 1000)")
+    p.add_argument("--seed", type=int, help="data order, augmentation and initial weights")
+
+
+def _train_run(args: argparse.Namespace) -> int:
+    from strawpick.config import from_mapping, load_yaml, to_mapping
+    from strawpick.train.config import TrainConfig
+    from strawpick.train.detector import train_detector
+
+    try:
+        base = to_mapping(load_yaml(TrainConfig, args.config)) if args.config else {}
+        cli = {
+            "cfg": args.cfg,
+            "data": args.data,
+            "weights": args.weights,
+            "cutoff": args.cutoff,
+            "freeze": args.freeze or None,
+            "max_batches": args.max_batches,
+            "epochs": args.epochs,
+            "device": args.device,
+            "out": args.out,
+            "resume": args.resume or None,
+            "workers": args.workers,
+            "eval_every": args.eval_every,
+            "seed": args.seed,
+        }
+        values = {
+            **base,
+            **{k: str(v) if isinstance(v, Path) else v for k, v in cli.items() if v is not None},
+        }
+        result = train_detector(from_mapping(TrainConfig, values, "command line"))
+    except _EXPECTED as exc:
+        print(f"strawpick train detector: {exc}", file=sys.stderr)
+        return 1
+    metrics = ", ".join(f"{k} {v:.4f}" for k, v in result.metrics.items())
+    print(f"trained {result.steps} steps into {result.out}: {metrics}")
+    return 0
+
+
+def _eval_configure(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--cfg", type=Path, required=True)
+    p.add_argument("--weights", type=Path, required=True, help=".pt checkpoint or .weights")
+    p.add_argument("--data", type=Path, required=True)
+    p.add_argument("--split", default="valid", help="split to evaluate (all images without one)")
+    p.add_argument("--out", type=Path, default=Path("runs/eval"))
+    p.add_argument("--device", default="cpu")
+    p.add_argument("--conf-thresh", type=float, default=0.005)
+    p.add_argument("--confusion-conf", type=float, default=0.7)
+
+
+def _eval_run(args: argparse.Namespace) -> int:
+    from strawpick.train.config import EvalConfig
+    from strawpick.train.evaluate import eval_detector
+
+    try:
+        config = EvalConfig(
+            cfg=args.cfg,
+            weights=args.weights,
+            data=args.data,
+            out=args.out,
+            split=args.split,
+            device=args.device,
+            conf_thresh=args.conf_thresh,
+            confusion_conf=args.confusion_conf,
+        )
+        result, paths = eval_detector(config)
+    except _EXPECTED as exc:
+        print(f"strawpick eval detector: {exc}", file=sys.stderr)
+        return 1
+    for name, ap in zip(result.class_names, result.ap50, strict=True):
+        print(f"AP@0.5 {name:<12} {100 * ap:6.2f} %")
+    print(f"mAP@0.5      {100 * result.map50:6.2f} %   mAP@0.5:0.95 {100 * result.map50_95:6.2f} %")
+    print("confusion (rows true, columns predicted, last = none):")
+    for row in result.confusion.tolist():
+        print("  " + " ".join(f"{v:5d}" for v in row))
+    print(f"wrote {', '.join(str(p) for p in paths.values())}")
+    return 0
+
+
+TRAIN_DETECTOR = Command(_train_configure, _train_run)
+EVAL_DETECTOR = Command(_eval_configure, _eval_run)
