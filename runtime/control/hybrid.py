@@ -165,8 +165,9 @@ class HybridPlus(Hybrid):
 
     def target_of(self, ctx: PickContext, view: View) -> Box3D:
         c = ctx.cfg.control
+        # ahead of the frame by the perception latency, on the snapshots' own clock
         horizon = max(c.predict_horizon, ctx.eyes.latency)
-        return ctx.eyes.predicted(view, ctx.robot.clock.now() + horizon, c.predict_max_shift)
+        return ctx.eyes.predicted(view, view.timestamp + horizon, c.predict_max_shift)
 
     def stage1(self, ctx: PickContext) -> None:
         super().stage1(ctx)

@@ -137,12 +137,20 @@ def jacobian(cfg: ScaraConfig, q: np.ndarray) -> np.ndarray:
     )
 
 
-def limit_joint_velocity(cfg: ScaraConfig, q: np.ndarray, qd: np.ndarray, dt: float) -> np.ndarray:
+def limit_joint_velocity(
+    cfg: ScaraConfig,
+    q: np.ndarray,
+    qd: np.ndarray,
+    dt: float,
+    previous: np.ndarray | None = None,
+) -> np.ndarray:
     """(3,) ``qd`` made safe for one control period ``dt`` [s] starting at joints ``q``.
 
-    First scaled uniformly (keeping its direction) into the speed limits, then each joint
-    clipped so that q + qd dt stays inside the position limits. A joint already outside its
-    limits may only stand still or move back in, at most at its speed limit.
+    First scaled uniformly (keeping its direction) into the speed limits; with ``previous``
+    (the last command), the change from it is scaled uniformly into the acceleration limits;
+    last, each joint is clipped so that q + qd dt stays inside the position limits (safety
+    wins over smoothness). A joint already outside its limits may only stand still or move
+    back in, at most at its speed limit.
     """
     q = np.asarray(q, dtype=np.float64)
     qd = np.array(qd, dtype=np.float64)
@@ -150,20 +158,32 @@ def limit_joint_velocity(cfg: ScaraConfig, q: np.ndarray, qd: np.ndarray, dt: fl
     ratio = float(np.max(np.abs(qd) / np.maximum(speed, 1e-12)))
     if ratio > 1.0:
         qd = qd / ratio
+    if previous is not None:
+        prev = np.clip(np.asarray(previous, dtype=np.float64), -speed, speed)
+        step = qd - prev
+        room = np.asarray(cfg.max_accel, dtype=np.float64) * dt
+        ratio = float(np.max(np.abs(step) / np.maximum(room, 1e-12)))
+        qd = prev + (step / ratio if ratio > 1.0 else step)
     lo = np.minimum(np.maximum((cfg.lower - q) / dt, -speed), 0.0)
     hi = np.maximum(np.minimum((cfg.upper - q) / dt, speed), 0.0)
     return np.clip(qd, lo, hi)
 
 
 def joint_velocity_command(
-    cfg: ScaraConfig, q: np.ndarray, p_desired: np.ndarray, gain: float, dt: float
+    cfg: ScaraConfig,
+    q: np.ndarray,
+    p_desired: np.ndarray,
+    gain: float,
+    dt: float,
+    previous: np.ndarray | None = None,
 ) -> np.ndarray:
     """(3,) joint speeds [rad/s, rad/s, m/s] that move the tip from FK(q) towards ``p_desired``.
 
     The paper's stage-1 servo (Fig. 7): the Cartesian error is converted into joint errors
     through the inverse kinematics (the elbow solution nearest to ``q``), and a proportional
     controller turns them into speeds: qd = gain (IK(p) - q), never overshooting in one period
-    (gain dt <= 1) and limited by :func:`limit_joint_velocity`. Because both q and IK(p) are
+    (gain dt <= 1) and limited by :func:`limit_joint_velocity` (acceleration too when the
+    ``previous`` command is given). Because both q and IK(p) are
     inside the joint box, every intermediate command stays inside it too.
 
     Raises :class:`Unreachable` for a point outside the workspace; nothing is commanded then.
@@ -171,4 +191,4 @@ def joint_velocity_command(
     q = np.asarray(q, dtype=np.float64)
     q_goal = inverse(cfg, p_desired, near=q)
     k = min(gain, 1.0 / dt)
-    return limit_joint_velocity(cfg, q, k * (q_goal - q), dt)
+    return limit_joint_velocity(cfg, q, k * (q_goal - q), dt, previous)

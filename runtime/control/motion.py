@@ -124,6 +124,7 @@ class Motion:
         watch = SensorWatch()
         t0 = self.clock.now()
         zero = np.zeros(3)
+        previous = np.asarray(self.arm.joints().qd, dtype=np.float64)
         while True:
             p = np.asarray(goal(), dtype=np.float64)
             err = float(np.linalg.norm(p - self.tip()))
@@ -133,13 +134,14 @@ class Motion:
                 break
             try:
                 qd = joint_velocity_command(
-                    self.scara, self.q(), p, self.control.gain, self.control.dt
+                    self.scara, self.q(), p, self.control.gain, self.control.dt, previous
                 )
             except Unreachable as exc:
                 self.arm.command_velocity(zero)
                 self.log.event(self.stage, "refused", label=label, goal=p, reason=str(exc))
                 raise
             self.arm.command_velocity(qd)
+            previous = qd
             self.log.add("command", stage=self.stage, op="servo", label=label, goal=p, qd=qd)
             self.poll(watch)
             if self.clock.now() - t0 > self.control.servo_timeout:

@@ -40,6 +40,17 @@ def test_limited_speeds_respect_speed_and_position_limits(q, qd, dt):
 
 
 # The reachable annulus: the inner radius is set by |theta2| <= 2.6 (r >= 0.1297 m).
+@given(joints, speeds, speeds, periods)
+def test_acceleration_is_limited_away_from_the_position_limits(q, qd, previous, dt):
+    previous = np.clip(previous, -CFG.speed, CFG.speed)
+    out = limit_joint_velocity(CFG, q, qd, dt, previous)
+    assert np.all(np.abs(out) <= CFG.speed + 1e-12)
+    assert within_limits(CFG, q + out * dt, tol=1e-9)
+    free = np.all(q + out * dt > CFG.lower + 1e-9) and np.all(q + out * dt < CFG.upper - 1e-9)
+    if free:  # the position clip did not act: the change obeys the acceleration limits
+        assert np.all(np.abs(out - previous) <= np.array(CFG.max_accel) * dt + 1e-9)
+
+
 workspace = st.tuples(st.floats(0.135, 0.445), st.floats(-1.4, 1.4), st.floats(0.0, 0.45)).map(
     lambda v: np.array([v[0] * math.cos(v[1]), v[0] * math.sin(v[1]), v[2]])
 )
@@ -58,9 +69,9 @@ def test_fk_of_ik_is_the_point_over_the_workspace(p):
 @settings(max_examples=30, deadline=None)
 @given(joints, workspace, st.floats(0.01, 0.1))
 def test_servo_commands_stay_in_limits_and_converge(q0, p, dt):
-    q = q0.copy()
+    q, qd = q0.copy(), np.zeros(3)
     for _ in range(2000):
-        qd = joint_velocity_command(CFG, q, p, gain=3.0, dt=dt)
+        qd = joint_velocity_command(CFG, q, p, gain=3.0, dt=dt, previous=qd)
         assert np.all(np.abs(qd) <= CFG.speed + 1e-12)
         q = q + qd * dt
         assert within_limits(CFG, q, tol=1e-9)
