@@ -1,0 +1,116 @@
+"""The picking system's geometry: ring gripper and D435 mount, as validated configs.
+
+Shared by the MJCF builder (:mod:`strawpick.sim_eval.mjcf`) and the simulated devices
+(:mod:`strawpick.sim_eval.robot`, :mod:`strawpick.sim_eval.camera`). SI units; poses in the arm
+frame (SCARA base on joint 1's axis, z up), which is the simulator's world frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from strawpick.config import check_range, spec
+from strawpick.geometry import Intrinsics, make_transform
+
+Vec3 = tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class GripperConfig:
+    """The ring gripper at the top of the vertical axis.
+
+    n_fingers capsules of ``finger_length`` hinge at radius ``r_wide`` around the axis, at the
+    cutter plane; tilting inward they form a ring of radius r_gri at the tip (open), or a cone
+    that meets on the axis (closed). The tip (forward kinematics point) is the centre of the
+    ring at the r_gri opening. Below the cutter plane is the cavity the berry falls into.
+    """
+
+    r_gri: float = spec(0.0175, unit="m", lo=0.005, hi=0.06, help="opening radius")
+    r_wide: float = spec(0.025, unit="m", lo=0.006, hi=0.08, help="wide opening radius")
+    finger_length: float = spec(0.04, unit="m", lo=0.01, hi=0.12)
+    finger_radius: float = spec(0.0025, unit="m", lo=0.0005, hi=0.01)
+    n_fingers: int = spec(8, lo=3, hi=16)
+    cavity_depth: float = spec(0.07, unit="m", lo=0.02, hi=0.2)
+    close_time: float = spec(0.3, unit="s", lo=0.01, hi=5.0, help="full open -> closed")
+    sensor_margin: float = spec(0.01, unit="m", lo=0.0, hi=0.05, help="IR beam below cutter")
+
+    def __post_init__(self) -> None:
+        check_range(self)
+        if not self.r_gri < self.r_wide:
+            raise ValueError(f"GripperConfig.r_gri {self.r_gri} must be below r_wide {self.r_wide}")
+        if self.r_wide - self.closed_radius > self.finger_length:
+            raise ValueError(
+                f"GripperConfig.finger_length {self.finger_length} is too short to close "
+                f"from r_wide {self.r_wide}"
+            )
+
+    @property
+    def closed_radius(self) -> float:
+        """Top radius of the closed fingers (their capsules touch on the axis)."""
+        return 1.2 * self.finger_radius
+
+    def tilt(self, radius: float) -> float:
+        """Inward finger tilt [rad] that puts the finger tops at ``radius`` [m]."""
+        return float(np.arcsin(np.clip((self.r_wide - radius) / self.finger_length, 0.0, 1.0)))
+
+    def radius(self, tilt: float) -> float:
+        """Finger-top radius [m] at inward tilt ``tilt`` [rad]."""
+        return float(self.r_wide - self.finger_length * np.sin(tilt))
+
+    @property
+    def cutter_z(self) -> float:
+        """Cutter plane (finger hinges) below the tip, gripper frame [m] (negative)."""
+        return -self.finger_length * float(np.cos(self.tilt(self.r_gri)))
+
+    @property
+    def cavity_radius(self) -> float:
+        return self.r_wide + 0.004
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    """A D435-like RGB-D camera: colour intrinsics from the field of view, depth model, mount.
+
+    position / look_at: arm frame [m]; the optical frame is x right, y down, z forward with the
+    image's up along +z of the arm frame. Depth noise sigma = depth_noise * z^2 (1.5 mm at
+    0.3 m by default, the paper's 1-2 mm); pixels at depth jumps above ``edge_jump`` lose their
+    depth with probability ``edge_hole_p``, dark pixels (luminance below ``dark_level``) with
+    ``dark_hole_p``; depth outside [min_depth, max_depth] is 0.
+    """
+
+    width: int = spec(640, lo=16, hi=4096)
+    height: int = spec(480, lo=16, hi=4096)
+    hfov_deg: float = spec(69.0, unit="deg", lo=10.0, hi=170.0)
+    vfov_deg: float = spec(42.0, unit="deg", lo=10.0, hi=170.0)
+    position: Vec3 = (0.0, 0.0, 0.25)
+    look_at: Vec3 = (0.0, 0.32, 0.33)
+    depth_noise: float = spec(0.0167, unit="1/m", lo=0.0, hi=1.0)
+    edge_jump: float = spec(0.02, unit="m", lo=0.0, hi=1.0)
+    edge_hole_p: float = spec(0.5, lo=0.0, hi=1.0)
+    dark_level: float = spec(0.06, lo=0.0, hi=1.0)
+    dark_hole_p: float = spec(0.7, lo=0.0, hi=1.0)
+    min_depth: float = spec(0.105, unit="m", lo=0.0, hi=10.0)
+    max_depth: float = spec(3.0, unit="m", lo=0.1, hi=50.0)
+
+    def __post_init__(self) -> None:
+        check_range(self)
+        if np.linalg.norm(np.subtract(self.look_at, self.position)) < 1e-6:
+            raise ValueError(f"CameraConfig.look_at {self.look_at} equals position")
+
+    @property
+    def intrinsics(self) -> Intrinsics:
+        return Intrinsics.from_fov(self.width, self.height, self.hfov_deg, self.vfov_deg)
+
+    @property
+    def camera_to_arm(self) -> np.ndarray:
+        """(4, 4) optical frame -> arm frame."""
+        z = np.subtract(self.look_at, self.position).astype(np.float64)
+        z /= np.linalg.norm(z)
+        x = np.cross(z, [0.0, 0.0, 1.0])
+        if np.linalg.norm(x) < 1e-6:
+            raise ValueError(f"CameraConfig: looking straight along z from {self.position}")
+        x /= np.linalg.norm(x)
+        y = np.cross(z, x)
+        return make_transform(np.stack([x, y, z], axis=1), np.array(self.position, float))

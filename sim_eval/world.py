@@ -1,0 +1,260 @@
+"""The physics of one scenario: a MuJoCo model and data with named accessors and ground truth.
+
+The world frame is the arm frame (SCARA base on joint 1's axis, z up, metres). ``World.step``
+is the only place physics advances: before each MuJoCo step it runs the registered controllers
+(the simulated arm and gripper) and the scenario's disturbances (wind impulses, a shaking
+platform). Ground truth is read from the simulator, never from the robot's belief.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+
+from strawpick.runtime.control.kinematics import ScaraConfig  # noqa: E402
+from strawpick.sim_eval.mjcf import (  # noqa: E402
+    PhysicsConfig,
+    berry_vertices,
+    build_xml,
+    peduncle_segments,
+)
+from strawpick.sim_eval.rig import CameraConfig, GripperConfig  # noqa: E402
+from strawpick.sim_eval.scenario import Scenario  # noqa: E402
+from strawpick.types import Berry3D, Box3D  # noqa: E402
+
+Hook = Callable[["World"], None]
+HOME_Q = (0.6435, 2.4981, 0.05)  # tip at (0, 0.15, 0.05): under the camera, clear of the row
+
+
+@dataclass(frozen=True)
+class WorldConfig:
+    """The rig and physics around a scenario. settle_s: physics run before time 0 so the
+    berries hang at rest; home_q: (3,) arm joints at reset."""
+
+    scara: ScaraConfig = field(default_factory=ScaraConfig)
+    gripper: GripperConfig = field(default_factory=GripperConfig)
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    physics: PhysicsConfig = field(default_factory=PhysicsConfig)
+    settle_s: float = 1.5
+    home_q: tuple[float, float, float] = HOME_Q
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.settle_s <= 60.0:
+            raise ValueError(f"WorldConfig.settle_s: expected 0..60 s, got {self.settle_s}")
+
+
+class World:
+    """MuJoCo model + data for ``scenario`` with named, ground-truth accessors."""
+
+    def __init__(self, scenario: Scenario, cfg: WorldConfig | None = None) -> None:
+        self.scenario = scenario
+        self.cfg = cfg or WorldConfig()
+        c = self.cfg
+        self.xml = build_xml(scenario, c.scara, c.gripper, c.camera, c.physics)
+        self.model = mujoco.MjModel.from_xml_string(self.xml)
+        self.data = mujoco.MjData(self.model)
+        self.hooks: list[Hook] = []
+        m = self.model
+        self.berry_ids = tuple(b.id for b in scenario.berries)
+        self._body = {b: m.body(f"berry{b}").id for b in self.berry_ids}
+        self._fruit = {b: m.geom(f"berry{b}_fruit").id for b in self.berry_ids}
+        self._eq = {b: m.equality(f"cut{b}").id for b in self.berry_ids}
+        self._free_dof = {b: int(m.jnt_dofadr[m.joint(f"berry{b}").id]) for b in self.berry_ids}
+        self._verts = {b.id: berry_vertices(b) for b in scenario.berries}
+        self._ped = {
+            b.id: [m.body(f"ped{b.id}_{k}").id for k in range(peduncle_segments(b, c.physics))]
+            for b in scenario.berries
+        }
+        self._geom_berry = {g: b for b, g in self._fruit.items()}
+        self.arm_qpos = np.array([m.jnt_qposadr[m.joint(n).id] for n in ("theta1", "theta2", "z")])
+        self.arm_dof = np.array([m.jnt_dofadr[m.joint(n).id] for n in ("theta1", "theta2", "z")])
+        self.arm_act = np.array([m.actuator(f"a_{n}").id for n in ("theta1", "theta2", "z")])
+        nf = c.gripper.n_fingers
+        self.finger_qpos = np.array([m.jnt_qposadr[m.joint(f"finger{k}").id] for k in range(nf)])
+        self.finger_act = np.array([m.actuator(f"a_finger{k}").id for k in range(nf)])
+        self._tip = m.site("tip").id
+        self._gripper_body = m.body("gripper").id
+        self._gripper_geoms = {
+            g for g in range(m.ngeom) if self._is_gripper_body(int(m.geom_bodyid[g]))
+        }
+        self.reset()
+
+    # --- time and stepping ------------------------------------------------------------------
+
+    @property
+    def time(self) -> float:
+        """Simulation time [s] since the end of settling."""
+        return float(self.data.time)
+
+    @property
+    def timestep(self) -> float:
+        return float(self.model.opt.timestep)
+
+    def reset(self) -> None:
+        """Home the arm, close the fingers, let the plants settle, then start the clock at 0."""
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        d.qpos[self.arm_qpos] = self.cfg.home_q
+        d.ctrl[self.arm_act] = self.cfg.home_q
+        closed = self.cfg.gripper.tilt(self.cfg.gripper.closed_radius)
+        d.qpos[self.finger_qpos] = closed
+        d.ctrl[self.finger_act] = closed
+        mujoco.mj_forward(m, d)
+        for _ in range(int(round(self.cfg.settle_s / self.timestep))):
+            mujoco.mj_step(m, d)
+        d.time = 0.0
+        for b in self.scenario.berries:
+            if any(b.swing):
+                d.qvel[self._free_dof[b.id] : self._free_dof[b.id] + 3] = b.swing
+        mujoco.mj_forward(m, d)
+
+    def step(self, n: int = 1) -> None:
+        """Advance ``n`` physics steps, running controllers and disturbances before each."""
+        for _ in range(n):
+            for hook in self.hooks:
+                hook(self)
+            self._disturb()
+            mujoco.mj_step(self.model, self.data)
+
+    def run(self, seconds: float) -> None:
+        self.step(max(0, int(round(seconds / self.timestep))))
+
+    def _disturb(self) -> None:
+        dist, d, t = self.scenario.disturbances, self.data, self.time
+        d.xfrc_applied[:] = 0.0
+        for start, berry, force, duration in dist.wind:
+            if start <= t < start + duration:
+                d.xfrc_applied[self._body[berry], :3] += force
+        if dist.shake_amplitude > 0:
+            d.mocap_pos[0, 0] = dist.shake_amplitude * np.sin(2 * np.pi * dist.shake_hz * t)
+
+    # --- berries ----------------------------------------------------------------------------
+
+    def berry_pose(self, berry: int) -> tuple[np.ndarray, np.ndarray]:
+        """(3,) calyx position and (4,) wxyz orientation of ``berry``, arm frame."""
+        b = self._body[berry]
+        return self.data.xpos[b].copy(), self.data.xquat[b].copy()
+
+    def berry_vertices(self, berry: int) -> np.ndarray:
+        """(M, 3) the berry's mesh vertices in the arm frame, metres."""
+        b = self._body[berry]
+        return self._verts[berry] @ self.data.xmat[b].reshape(3, 3).T + self.data.xpos[b]
+
+    def berry_box(self, berry: int) -> Box3D:
+        """The berry's axis-aligned 3D box in the arm frame (its true extent)."""
+        v = self.berry_vertices(berry)
+        lo, hi = v.min(axis=0), v.max(axis=0)
+        return Box3D((lo + hi) / 2, hi - lo)
+
+    def berry_center(self, berry: int) -> np.ndarray:
+        return self.berry_box(berry).center
+
+    def berry_class(self, berry: int) -> str:
+        return self.scenario.berry(berry).cls
+
+    def truss_of(self, berry: int) -> int:
+        return self.scenario.berry(berry).truss
+
+    def is_cut(self, berry: int) -> bool:
+        return not bool(self.data.eq_active[self._eq[berry]])
+
+    def cut(self, berry: int) -> None:
+        """Detach ``berry`` from its peduncle (the cutter switches its weld off)."""
+        self.data.eq_active[self._eq[berry]] = 0
+
+    def berry_speed(self, berry: int) -> float:
+        dof = self._free_dof[berry]
+        return float(np.linalg.norm(self.data.qvel[dof : dof + 3]))
+
+    def contacts(self, berry: int) -> set[str]:
+        """Names of what touches the berry's fruit now: ``berry{j}``, ``gripper``, ``floor``."""
+        d, m, fruit = self.data, self.model, self._fruit[berry]
+        out: set[str] = set()
+        for i in range(d.ncon):
+            g1, g2 = int(d.contact[i].geom1), int(d.contact[i].geom2)
+            if fruit not in (g1, g2):
+                continue
+            other = g2 if g1 == fruit else g1
+            if other in self._geom_berry:
+                out.add(f"berry{self._geom_berry[other]}")
+            elif other in self._gripper_geoms:
+                out.add("gripper")
+            else:
+                out.add(m.geom(other).name or f"geom{other}")
+        return out
+
+    def oracle_berries(self) -> list[Berry3D]:
+        """Every berry still on the plant as a :class:`Berry3D`, track_id = berry id."""
+        return [
+            Berry3D(self.berry_box(b), self.berry_class(b), 1.0, b)
+            for b in self.berry_ids
+            if not self.is_cut(b)
+        ]
+
+    # --- gripper geometry -------------------------------------------------------------------
+
+    def _is_gripper_body(self, body: int) -> bool:
+        while body > 0:
+            if body == self._gripper_body:
+                return True
+            body = int(self.model.body_parentid[body])
+        return False
+
+    def tip(self) -> np.ndarray:
+        """(3,) gripper tip (ring centre at the r_gri opening), arm frame."""
+        return self.data.site_xpos[self._tip].copy()
+
+    def arm_q(self) -> np.ndarray:
+        return self.data.qpos[self.arm_qpos].copy()
+
+    def ring_radius(self) -> float:
+        """Current finger-top radius [m]."""
+        return self.cfg.gripper.radius(float(np.mean(self.data.qpos[self.finger_qpos])))
+
+    def _axis_offset(self, berry: int) -> tuple[float, np.ndarray]:
+        """Horizontal distance of the berry's centre to the gripper axis, and its box."""
+        box = self.berry_box(berry)
+        return float(np.hypot(*(box.center[:2] - self.tip()[:2]))), box.center
+
+    def in_ring(self, berry: int) -> bool:
+        """The berry crosses the ring plane inside the ring radius."""
+        dist, _ = self._axis_offset(berry)
+        box, z = self.berry_box(berry), self.tip()[2]
+        return dist < max(self.ring_radius(), 1e-3) and box.bottom_z < z < box.top_z
+
+    def in_cavity(self, berry: int) -> bool:
+        """The lower IR beam (``sensor_margin`` below the cutter plane) sees the berry."""
+        g = self.cfg.gripper
+        dist, _ = self._axis_offset(berry)
+        beam = self.tip()[2] + g.cutter_z - g.sensor_margin
+        return dist < g.cavity_radius and self.berry_box(berry).bottom_z < beam
+
+    def passed_cutter(self, berry: int) -> bool:
+        """The whole fruit is below the cutter plane, inside the cavity (peduncle cuttable)."""
+        g = self.cfg.gripper
+        dist, _ = self._axis_offset(berry)
+        calyx_z = self.berry_pose(berry)[0][2]
+        return dist < g.cavity_radius and calyx_z < self.tip()[2] + g.cutter_z - 0.002
+
+    def peduncle_crossing(self, berry: int) -> float | None:
+        """Horizontal distance [m] from the axis where the berry's peduncle crosses the cutter
+        plane, or None when it does not cross it."""
+        z_cut = self.tip()[2] + self.cfg.gripper.cutter_z
+        pts = self._peduncle_points(berry)
+        for a, b in zip(pts[:-1], pts[1:], strict=True):
+            if (a[2] - z_cut) * (b[2] - z_cut) <= 0 and a[2] != b[2]:
+                p = a + (z_cut - a[2]) / (b[2] - a[2]) * (b - a)
+                return float(np.hypot(*(p[:2] - self.tip()[:2])))
+        return None
+
+    def _peduncle_points(self, berry: int) -> np.ndarray:
+        """(n + 1, 3) the peduncle chain's joint points from the truss down to the calyx."""
+        pts = [self.data.xpos[body].copy() for body in self._ped[berry]]
+        pts.append(self.berry_pose(berry)[0])
+        return np.array(pts)
