@@ -75,6 +75,12 @@ def decode_heads(
     return np.concatenate([p[0] for p in parts], 1), np.concatenate([p[1] for p in parts], 1)
 
 
+def clip_boxes_batch(boxes_xyxy: np.ndarray, width: int, height: int) -> np.ndarray:
+    """(..., 4) xyxy clipped to [0, width] x [0, height] (a new array)."""
+    limits = np.array([width, height, width, height], dtype=boxes_xyxy.dtype)
+    return np.clip(boxes_xyxy, 0, limits)
+
+
 def select_detections(
     boxes_xyxy: np.ndarray,
     scores: np.ndarray,
@@ -86,13 +92,12 @@ def select_detections(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """One image's candidates -> the kept (K, 4) boxes, (K,) scores, (K,) int64 classes.
 
-    boxes_xyxy: (N, 4); scores: (N, C). Each box takes its best class (a berry is ripe or
-    unripe, never both); boxes under ``conf_threshold`` are dropped, then per-class NMS.
+    boxes_xyxy: (N, 4); scores: (N, C). As darknet: every (box, class) whose score is over
+    ``conf_threshold`` is a candidate, then per-class NMS (``strawpick.models.inference``
+    does the same in torch).
     """
-    classes = np.argmax(scores, axis=1)
-    best = np.take_along_axis(scores, classes[:, None], axis=1)[:, 0]
-    candidates = np.flatnonzero(best > conf_threshold)
-    boxes, best, classes = boxes_xyxy[candidates], best[candidates], classes[candidates]
+    rows, classes = np.nonzero(scores > conf_threshold)
+    boxes, best = boxes_xyxy[rows], scores[rows, classes]
     keep = nms(boxes, best, classes, iou_threshold, nms_kind, beta, max_detections)
     return (
         boxes[keep].astype(np.float32),

@@ -61,6 +61,7 @@ class ModelMeta:
     input_scale / input_mean / input_std: pixel -> input value as ``(p * scale - mean) / std``
     per RGB channel. output: "raw" (one (B, A, 5+C, H, W) tensor per head), "decoded"
     (boxes (B, N, 4) xyxy input pixels and scores (B, N, C)) or "features" (descriptor).
+    nms_kind / beta_nms: the NMS the cfg's last [yolo] layer names (greedy IoU or DIoU).
     """
 
     kind: Literal["detector", "descriptor"]
@@ -73,6 +74,8 @@ class ModelMeta:
     input_mean: tuple[float, float, float] = (0.0, 0.0, 0.0)
     input_std: tuple[float, float, float] = (1.0, 1.0, 1.0)
     heads: tuple[HeadMeta, ...] = ()
+    nms_kind: Literal["greedy", "diou"] = "greedy"
+    beta_nms: float = 0.6
     feature_dim: int = 0
     dynamic_batch: bool = False
     batch_size: int = 1

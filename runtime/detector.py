@@ -1,0 +1,195 @@
+"""The YOLOv4 detector on ONNX Runtime: image in, :class:`Detections` in image pixels out.
+
+Everything about the model comes from its metadata (:mod:`strawpick.runtime.onnx_meta`): input
+size, letterbox or plain resize, raw heads (decoded here in numpy) or decoded boxes, anchors,
+NMS kind. The session is set up for a small robot computer: intra-op threads as configured
+(one inter-op thread), full graph optimisation, and the TensorRT or CUDA provider first when
+this onnxruntime build has them.
+
+Preprocessing follows :mod:`strawpick.preprocess` (darknet's geometry, shared with the torch
+detector). Its darknet-exact resize is written in numpy and takes ~90 ms for a 640x480 frame
+on one core, more than the whole network; the runtime therefore does the same aligned-corner
+bilinear resize with one ``cv2.warpAffine`` (~2 ms), which agrees with
+``strawpick.preprocess.darknet_resize`` within 1e-4 (tests/runtime/test_detector.py checks
+it); ``exact_preprocess=True`` uses the numpy path.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+import cv2
+import numpy as np
+import onnxruntime as ort
+
+from strawpick.config import check_range, spec
+from strawpick.preprocess import (
+    LETTERBOX_FILL,
+    LetterboxInfo,
+    boxes_network_to_image,
+    letterbox_geometry,
+    preprocess,
+)
+from strawpick.runtime.decode import decode_heads, select_detections
+from strawpick.runtime.onnx_meta import MetadataError, ModelMeta, read_meta
+from strawpick.types import Detections
+
+GRAPH_LEVELS = {
+    "disable": ort.GraphOptimizationLevel.ORT_DISABLE_ALL,
+    "basic": ort.GraphOptimizationLevel.ORT_ENABLE_BASIC,
+    "extended": ort.GraphOptimizationLevel.ORT_ENABLE_EXTENDED,
+    "all": ort.GraphOptimizationLevel.ORT_ENABLE_ALL,
+}
+GPU_PROVIDERS = ("TensorrtExecutionProvider", "CUDAExecutionProvider")
+
+
+@dataclass(frozen=True)
+class DetectorConfig:
+    """conf_threshold: on objectness x class probability (the paper's robot uses 0.7).
+    providers: "auto" (TensorRT, CUDA when present, else CPU), "cpu", or a comma list."""
+
+    conf_threshold: float = spec(0.7, lo=0.0, hi=1.0)
+    iou_threshold: float = spec(0.45, lo=0.0, hi=1.0)
+    max_detections: int = spec(100, lo=1, hi=10000)
+    intra_op_threads: int = spec(2, lo=0, hi=256, help="0 = onnxruntime's default")
+    graph_optimization: Literal["disable", "basic", "extended", "all"] = "all"
+    providers: str = "auto"
+    exact_preprocess: bool = False
+
+    def __post_init__(self) -> None:
+        check_range(self)
+
+
+def choose_providers(request: str) -> list[str]:
+    """Execution providers for a request ("auto", "cpu", or "A,B"), best first."""
+    available = ort.get_available_providers()
+    if request == "auto":
+        return [p for p in GPU_PROVIDERS if p in available] + ["CPUExecutionProvider"]
+    if request == "cpu":
+        return ["CPUExecutionProvider"]
+    names = [p.strip() for p in request.split(",") if p.strip()]
+    missing = [p for p in names if p not in available]
+    if missing:
+        raise ValueError(f"DetectorConfig.providers: {missing} not in this onnxruntime {available}")
+    return names
+
+
+def make_session(
+    path: str | Path, threads: int, graph: str, providers: str
+) -> ort.InferenceSession:
+    """An InferenceSession with the runtime's thread and optimisation settings."""
+    options = ort.SessionOptions()
+    options.intra_op_num_threads = threads
+    options.inter_op_num_threads = 1
+    options.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
+    options.graph_optimization_level = GRAPH_LEVELS[graph]
+    return ort.InferenceSession(str(path), options, providers=choose_providers(providers))
+
+
+def fast_preprocess(image_rgb: np.ndarray, info: LetterboxInfo) -> np.ndarray:
+    """(H, W, 3) uint8 RGB -> (3, net_h, net_w) float32 in [0, 1], darknet's aligned-corner
+    bilinear resize (and letterbox) through one cv2.warpAffine."""
+    src = image_rgb.astype(np.float32)
+    sx = (info.src_w - 1) / (info.new_w - 1) if info.new_w > 1 else 0.0
+    sy = (info.src_h - 1) / (info.new_h - 1) if info.new_h > 1 else 0.0
+    matrix = np.array([[sx, 0.0, 0.0], [0.0, sy, 0.0]])
+    resized = cv2.warpAffine(
+        src,
+        matrix,
+        (info.new_w, info.new_h),
+        flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+        borderMode=cv2.BORDER_REPLICATE,
+    )
+    resized *= np.float32(1.0 / 255.0)
+    if info.letterbox:
+        canvas = np.full((info.net_h, info.net_w, 3), LETTERBOX_FILL, np.float32)
+        canvas[info.dy : info.dy + info.new_h, info.dx : info.dx + info.new_w] = resized
+        resized = canvas
+    return np.ascontiguousarray(resized.transpose(2, 0, 1))
+
+
+class OnnxDetector:
+    """A strawpick detector ONNX file on ONNX Runtime; implements the perception Detector."""
+
+    def __init__(self, path: str | Path, config: DetectorConfig | None = None) -> None:
+        self.path = Path(path)
+        self.config = config or DetectorConfig()
+        c = self.config
+        self.session = make_session(path, c.intra_op_threads, c.graph_optimization, c.providers)
+        self.meta: ModelMeta = read_meta(self.session)
+        if self.meta.kind != "detector":
+            raise MetadataError(f"{path}: a {self.meta.kind} model, not a detector")
+        self.input_name = self.session.get_inputs()[0].name
+
+    @property
+    def class_names(self) -> tuple[str, ...]:
+        return self.meta.class_names
+
+    def prepare(self, image_rgb: np.ndarray) -> tuple[np.ndarray, LetterboxInfo]:
+        """The network input (3, H, W) for one image and where the image went in it."""
+        m = self.meta
+        letterbox = m.resize == "letterbox"
+        if self.config.exact_preprocess:
+            pre = preprocess(image_rgb, m.input_width, m.input_height, letterbox)
+            x, info = pre.tensor, pre.info
+        else:
+            h, w = image_rgb.shape[:2]
+            info = letterbox_geometry(w, h, m.input_width, m.input_height, letterbox)
+            x = fast_preprocess(image_rgb, info)
+        if m.input_mean != (0.0, 0.0, 0.0) or m.input_std != (1.0, 1.0, 1.0):
+            mean = np.asarray(m.input_mean, np.float32)[:, None, None]
+            std = np.asarray(m.input_std, np.float32)[:, None, None]
+            x = (x - mean) / std
+        return x, info
+
+    def run(self, batch: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(B, 3, H, W) network inputs -> boxes (B, N, 4) xyxy input pixels, scores (B, N, C)."""
+        m = self.meta
+        n = len(batch)
+        if not m.dynamic_batch and n != m.batch_size:
+            pad = np.zeros(((-n) % m.batch_size, *batch.shape[1:]))
+            batch = np.concatenate([batch, pad.astype(np.float32)])
+        outputs = []
+        step = len(batch) if m.dynamic_batch else m.batch_size
+        for start in range(0, len(batch), step):
+            outputs.append(self.session.run(None, {self.input_name: batch[start : start + step]}))
+        heads = [np.concatenate([o[k] for o in outputs])[:n] for k in range(len(outputs[0]))]
+        if m.output == "raw":
+            boxes, scores = decode_heads(heads, m.heads)
+        else:
+            boxes, scores = heads[0], heads[1]
+        # Not clipped before NMS: darknet suppresses on the unclipped boxes and clips after.
+        return boxes, scores
+
+    def detect_batch(self, images_rgb: list[np.ndarray]) -> list[Detections]:
+        """Detections for each (H, W, 3) uint8 RGB image, boxes in that image's pixels."""
+        if not images_rgb:
+            return []
+        prepared = [self.prepare(im) for im in images_rgb]
+        boxes, scores = self.run(np.stack([p[0] for p in prepared]))
+        c, m = self.config, self.meta
+        result = []
+        for i, (_, info) in enumerate(prepared):
+            kept_boxes, kept_scores, kept_classes = select_detections(
+                boxes[i],
+                scores[i],
+                c.conf_threshold,
+                c.iou_threshold,
+                m.nms_kind,
+                m.beta_nms,
+                c.max_detections,
+            )
+            result.append(
+                Detections(
+                    boxes_network_to_image(kept_boxes, info).astype(np.float32),
+                    kept_scores,
+                    kept_classes,
+                )
+            )
+        return result
+
+    def detect(self, color_rgb: np.ndarray) -> Detections:
+        """(H, W, 3) uint8 RGB -> Detections in its pixels."""
+        return self.detect_batch([color_rgb])[0]

@@ -1,0 +1,95 @@
+"""Detector export: parity with torch, metadata round trip, failing verification."""
+
+import numpy as np
+import onnx
+import pytest
+import torch
+
+from strawpick.export.onnx_export import DetectorExportConfig, ExportError, config_hash
+from strawpick.export.pipeline import export_and_verify_detector, synthetic_images
+from strawpick.export.verify import require, verify_detector
+from strawpick.models.darknet import Darknet
+from strawpick.models.weights import load_darknet_weights
+from strawpick.preprocess import preprocess
+from strawpick.runtime.onnx_meta import ModelMeta, read_meta
+
+GOLDEN = "/work/shared/darknet/golden/micro-yolov4/"
+
+
+def micro() -> Darknet:
+    torch.manual_seed(0)
+    model = Darknet.from_file(GOLDEN + "micro-yolov4.cfg")
+    load_darknet_weights(model, GOLDEN + "micro-yolov4.weights")
+    return model.eval()
+
+
+@pytest.fixture(scope="module")
+def raw_export(tmp_path_factory):
+    path = tmp_path_factory.mktemp("onnx") / "micro.onnx"
+    lines = []
+    result = export_and_verify_detector(
+        micro(),
+        path,
+        DetectorExportConfig(model_version="7", train_config_hash="abc"),
+        log=lines.append,
+    )
+    return result, lines
+
+
+def test_raw_export_verifies_and_prints_the_difference(raw_export):
+    result, lines = raw_export
+    assert result.report.ok and result.report.max_abs_diff < 1e-3
+    assert any("max abs diff" in line and "identical" in line for line in lines)
+    assert sum(result.report.n_boxes) > 0  # the comparison compared something
+
+
+def test_metadata_round_trip(raw_export):
+    result, _ = raw_export
+    meta = read_meta(result.path)
+    assert meta == result.meta
+    assert meta.class_names == ("ripe", "unripe")
+    assert (meta.input_width, meta.input_height, meta.resize) == (96, 64, "letterbox")
+    assert [h.stride for h in meta.heads] == [8, 4]
+    assert [h.scale_x_y for h in meta.heads] == [1.05, 1.2]
+    assert meta.heads[0].anchors == ((81, 82), (135, 169), (344, 319))
+    assert meta.nms_kind == "diou" and meta.beta_nms == 0.6
+    assert (meta.model_version, meta.train_config_hash) == ("7", "abc")
+    # The props are plain ONNX metadata_props, readable without strawpick.
+    props = {p.key: p.value for p in onnx.load(str(result.path)).metadata_props}
+    assert ModelMeta.from_props(props) == meta
+    assert props["strawpick.class_names"] == '["ripe", "unripe"]'
+
+
+def test_decoded_dynamic_export_matches_torch(tmp_path):
+    path = tmp_path / "decoded.onnx"
+    config = DetectorExportConfig(output="decoded", dynamic_batch=True, resize="resize")
+    result = export_and_verify_detector(micro(), path, config, log=lambda s: None)
+    assert result.report.ok and result.meta.dynamic_batch
+    x = np.stack([preprocess(im, 96, 64).tensor for im in synthetic_images(3, seed=5)])
+    assert verify_detector(str(path), micro(), x).ok  # batch of 3 through the dynamic axis
+
+
+def test_verification_fails_when_the_model_differs(raw_export):
+    result, _ = raw_export
+    other = micro()
+    with torch.no_grad():
+        other.layers[0].conv.weight.mul_(1.5)
+    x = np.stack([preprocess(im, 96, 64, True).tensor for im in synthetic_images(2)])
+    report = verify_detector(str(result.path), other, x)
+    assert not report.ok
+    with pytest.raises(ExportError, match="disagrees"):
+        require(report, "micro.onnx")
+
+
+def test_wrong_class_names_are_refused(tmp_path):
+    with pytest.raises(ExportError, match="classes"):
+        export_and_verify_detector(
+            micro(), tmp_path / "x.onnx", DetectorExportConfig(class_names=("a", "b", "c"))
+        )
+
+
+def test_config_hash_ignores_formatting(tmp_path):
+    a, b = tmp_path / "a.yaml", tmp_path / "b.yaml"
+    a.write_text("lr: 0.001\nmomentum: 0.949\n")
+    b.write_text("momentum:   0.949   # darknet\nlr: 1.0e-3\n")
+    assert config_hash(a) == config_hash(b) != config_hash(None)
