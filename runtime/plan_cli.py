@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import sys
 from collections.abc import Mapping
 from pathlib import Path
@@ -85,6 +86,17 @@ def plan_dict(
     return out
 
 
+_NUMBER_LIST = re.compile(r"\[\s+([-+0-9.eE,\s]+?)\s+\]")
+
+
+def to_json(plan: dict[str, object]) -> str:
+    """Indented JSON with every list of numbers (a point, a vector) on one line."""
+    text = json.dumps(plan, indent=2)
+    return _NUMBER_LIST.sub(
+        lambda m: "[" + ", ".join(v.strip() for v in m[1].split(",")) + "]", text
+    )
+
+
 def _configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("scene", help="scene JSON (arm frame, metres)")
     parser.add_argument("--method", choices=METHODS, default="hybrid")
@@ -98,7 +110,7 @@ def _run(args: argparse.Namespace) -> int:
     except ConfigError as exc:
         print(f"strawpick plan: {exc}", file=sys.stderr)
         return 2
-    print(json.dumps(plan_dict(target, obstacles, gripper, planner, args.method), indent=2))
+    print(to_json(plan_dict(target, obstacles, gripper, planner, args.method)))
     return 0
 
 
