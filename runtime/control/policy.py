@@ -32,10 +32,15 @@ class Policy:
 
     def pre_approach(self, ctx: PickContext, first: np.ndarray) -> None:
         """Close the fingers and move, open loop, to ``approach_below`` under the first point,
-        so the last approach is a vertical rise (Fig. 6(a))."""
+        so the last approach is a vertical rise (Fig. 6(a)). An arm that starts higher first
+        goes straight down, so it never sweeps sideways through the plants."""
         if ctx.robot.gripper.state().opening_radius > 0:
             ctx.motion.close()
         below = ctx.clip_z(np.asarray(first) - np.array([0.0, 0.0, ctx.cfg.control.approach_below]))
+        ctx.motion.solve(below, "pre_approach")  # refuse before any motion
+        tip = ctx.motion.tip()
+        if tip[2] > below[2] + 1e-3:
+            ctx.motion.move_to(np.array([tip[0], tip[1], below[2]]), "descend")
         ctx.motion.move_to(below, "pre_approach")
         ctx.retreat_z = float(below[2])
 

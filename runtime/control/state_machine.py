@@ -14,7 +14,7 @@ names (the table :data:`POLICIES`), and turns every way a pick can end into a
 A pick that does not end "picked" retreats straight down and closes the fingers. The log
 (JSONL, see :mod:`strawpick.runtime.control.picklog`) is appended to ``PickingConfig.log_path``
 when one is set. :func:`harvest` picks every reachable ripe berry in view, in the order of
-:func:`~strawpick.runtime.control.selection.select_target`.
+:func:`~strawpick.runtime.control.selection.select_target`, going home in between.
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ from strawpick.runtime.control.baselines import Direct, LookOnce
 from strawpick.runtime.control.context import STAGES, PickAbort, PickContext, PickResult
 from strawpick.runtime.control.eyes import TargetNotFound
 from strawpick.runtime.control.hybrid import Hybrid, HybridPlus
-from strawpick.runtime.control.kinematics import Unreachable
+from strawpick.runtime.control.kinematics import Unreachable, forward, inverse
 from strawpick.runtime.control.motion import MotionTimeout
 from strawpick.runtime.control.policy import Policy
 from strawpick.runtime.control.selection import select_target
@@ -114,7 +114,21 @@ def harvest(
             break
         tried.add(berry.track_id)
         results.append(pick(robot, perception, berry.track_id, config))
-        robot.arm.move_joints(home, config.control.speed_scale)
-        while robot.arm.is_moving():
-            robot.clock.sleep(config.control.dt)
+        go_home(robot, config, home)
     return results
+
+
+def go_home(robot: Robot, config: PickingConfig, home: np.ndarray) -> None:
+    """Straight down to the home pose's height (never sideways through the plants), then to
+    the home joints."""
+    scara, c = config.scara, config.control
+    q = np.asarray(robot.arm.joints().q, dtype=np.float64)
+    tip = forward(scara, q)
+    goals = [home]
+    if tip[2] > home[2]:
+        goals.insert(0, inverse(scara, np.array([tip[0], tip[1], home[2]]), near=q))
+    for goal in goals:
+        robot.arm.move_joints(goal, c.speed_scale)
+        t0 = robot.clock.now()
+        while robot.arm.is_moving() and robot.clock.now() - t0 < c.move_timeout:
+            robot.clock.sleep(c.dt)

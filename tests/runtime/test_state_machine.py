@@ -344,7 +344,9 @@ def test_harvest_picks_every_reachable_ripe_berry_once():
     world = World(TARGET, [])
     robot = Robot(FakeArm(world), FakeGripper(world), None, FakeClock(world), np.eye(4))
     results = harvest(robot, FakePerception(world), PickingConfig(scara=SCARA), max_picks=3)
-    assert [r.target_id for r in results] == [1]
+    assert [r.target_id for r in results] == [1] and results[0].outcome == "picked"
+    assert world.q == pytest.approx(PickingConfig().home)  # back home, down first
+    assert world.moves[-2][2] == pytest.approx(PickingConfig().home[2])
 
 
 def test_hybrid_plus_reaches_each_drag_push_point_closed_loop():
