@@ -60,7 +60,8 @@ def plot_stats(ds: DetectionSet, stats: list[ClassStats], out: Path, bins: int =
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 4, figsize=(16, 3.6))
-    axes[0].bar([c.name for c in stats], [c.boxes for c in stats], color="tab:red")
+    colours = [f"C{k}" for k in range(len(stats))]
+    axes[0].bar([c.name for c in stats], [c.boxes for c in stats], color=colours)
     axes[0].set_title("boxes per class")
     panels = (
         ("box width (px)", lambda c: c.widths),
@@ -68,9 +69,11 @@ def plot_stats(ds: DetectionSet, stats: list[ClassStats], out: Path, bins: int =
         ("sqrt(box area) (px)", lambda c: np.sqrt(c.widths * c.heights)),
     )
     for ax, (title, values) in zip(axes[1:], panels, strict=True):
-        for c in stats:
+        every = np.concatenate([values(c) for c in stats]) if stats else np.zeros(0)
+        edges = np.histogram_bin_edges(every, bins=bins) if len(every) else bins
+        for c, colour in zip(stats, colours, strict=True):
             if c.boxes:
-                ax.hist(values(c), bins=bins, alpha=0.6, label=c.name)
+                ax.hist(values(c), bins=edges, alpha=0.6, label=c.name, color=colour)
         ax.set_title(title)
         ax.legend(fontsize="small")
     fig.suptitle(f"{ds.root.name}: {len(ds.samples)} images")

@@ -204,7 +204,8 @@ def load(path: Path) -> Loaded:
         meta = tuple(meta_all.get(image, ()))
         if meta and len(meta) != len(boxes):
             msg = f"{len(meta)} entries for the {len(boxes)} boxes of {label}"
-            issues.append(Issue("error", META_FILE, image, msg, "bad-meta"))
+            msg += " (metadata of this image ignored)"
+            issues.append(Issue("warning", META_FILE, image, msg, "bad-meta"))
             meta = ()
         samples.append(Sample(image, width, height, np.array(boxes), np.array(classes), meta))
         box_where[image] = tuple(where)

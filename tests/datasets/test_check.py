@@ -96,7 +96,8 @@ def test_metadata_sidecar_that_disagrees_with_the_labels(make_set):
     ds = make_set("yolo")
     (ds.root / "images/img_01.txt").write_text("0 0.5 0.5 0.2 0.2\n")
     assert _messages(check_dataset(ds.root), "bad-meta") == [
-        "error: box_meta.json:images/img_01.png: 2 entries for the 1 boxes of images/img_01.txt"
+        "warning: box_meta.json:images/img_01.png: 2 entries for the 1 boxes of "
+        "images/img_01.txt (metadata of this image ignored)"
     ]
 
 
