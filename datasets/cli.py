@@ -178,13 +178,15 @@ def _anchors_run(args: argparse.Namespace) -> int:
 
     cfg = load_cfg(args.cfg)
     ds = _read(args)
+    used = "all images"
     if args.split != "all" and args.split in ds.splits:
-        ds = ds.subset(args.split)
+        ds, used = ds.subset(args.split), f"the {args.split} split"
     width, height = args.width or cfg.net.width, args.height or cfg.net.height
     k = args.num_clusters or cfg.yolo_layers[0].num
     result = calc_anchors(ds, k, width, height, seed=args.seed)
     print(
-        f"{result.n_boxes} boxes, {k} anchors at {width}x{height} "
+        f"{result.n_boxes} boxes of {len(ds.samples)} images ({used}), {k} anchors at "
+        f"{width}x{height} "
         f"({result.iterations} k-means rounds), avg IoU = {100 * result.avg_iou:.2f} %"
     )
     print(f"anchors = {result.cfg_value(width)}")
