@@ -293,7 +293,8 @@ def build_xml(
         'ls_iterations="8" tolerance="1e-6"><flag warmstart="enable"/></option>',
         f'<visual><global offwidth="{intr.width}" offheight="{intr.height}"/>'
         f'<headlight ambient="{amb} {amb} {amb}" diffuse="0 0 0" specular="0 0 0"/>'
-        '<quality shadowsize="0"/><map znear="0.01" zfar="20"/></visual>',
+        '<quality shadowsize="0" offsamples="0"/><map znear="0.05" zfar="10"/></visual>',
+        '<statistic extent="1" center="0 0.3 0.3"/>',
         "<asset>",
         *_berry_assets(scn),
         "</asset>",

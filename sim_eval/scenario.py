@@ -329,7 +329,7 @@ def _leaves(rng: np.random.Generator, cfg: ScenarioConfig, n: int) -> tuple[Leaf
 
 
 def generate(kind: str, seed: int, cfg: ScenarioConfig | None = None) -> Scenario:
-    """The scenario of ``kind`` (one of :data:`KINDS`) drawn from ``seed``; same seed, same scene."""
+    """The scenario ``kind`` (one of :data:`KINDS`) drawn from ``seed``; same seed, same scene."""
     if kind not in KINDS:
         raise ValueError(f"scenario kind {kind!r} is not one of {', '.join(KINDS)}")
     cfg = cfg or ScenarioConfig()
@@ -382,4 +382,73 @@ def with_shake(scenario: Scenario, amplitude: float, hz: float) -> Scenario:
     return replace(
         scenario,
         disturbances=replace(scenario.disturbances, shake_amplitude=amplitude, shake_hz=hz),
+    )
+
+
+@dataclass(frozen=True)
+class Placement:
+    """A hand-placed berry for :func:`custom`: calyx at (x, y, top_z) [m], arm frame."""
+
+    x: float
+    y: float
+    top_z: float
+    cls: str = "ripe"
+    length: float = 0.035
+    mass: float = 0.02
+    truss: int = 0
+    peduncle: float = 0.05
+    swing: Vec3 = (0.0, 0.0, 0.0)
+
+
+def custom(
+    placements: list[Placement] | tuple[Placement, ...],
+    *,
+    kind: str = "isolated",
+    table_z: float = 0.46,
+    row_edge_y: float = 0.35,
+) -> Scenario:
+    """A scenario from hand-placed berries (berry 0 is the target), for tests and demos.
+
+    Each truss's node sits above its highest peduncle attachment; no leaves, no wind.
+    """
+    berries = []
+    for i, p in enumerate(placements):
+        rgba = (0.82, 0.08, 0.08, 1.0) if p.cls == "ripe" else (0.45, 0.65, 0.22, 1.0)
+        berries.append(
+            BerrySpec(
+                i,
+                p.cls,
+                p.truss,
+                (p.x, p.y, p.top_z),
+                p.length,
+                0.85 * p.length,
+                p.mass,
+                rgba,
+                0.5,
+                p.peduncle,
+                "target" if i == 0 else "custom",
+                p.swing,
+            )
+        )
+    trusses = []
+    for t in sorted({b.truss for b in berries}):
+        group = [b for b in berries if b.truss == t]
+        xy = np.mean([b.top[:2] for b in group], axis=0)
+        node_z = max(float(b.attach[2]) for b in group)
+        if node_z >= table_z:
+            raise ValueError(f"custom scenario: truss {t} node {node_z:.3f} m above the table")
+        trusses.append(
+            TrussSpec(t, (float(xy[0]), row_edge_y, table_z), (float(xy[0]), float(xy[1]), node_z))
+        )
+    return Scenario(
+        kind,
+        0,
+        0,
+        tuple(berries),
+        tuple(trusses),
+        (),
+        LightSpec(),
+        Disturbances(),
+        table_z,
+        row_edge_y,
     )
