@@ -27,6 +27,8 @@ control:
   dt: 0.02
   servo_timeout: 8.0
   move_timeout: 15.0
+  stall_time: 1.0         # a move whose tip advances less than stall_distance in stall_time
+  stall_distance: 0.001   # is blocked (stages 2-3: the arm's working space ends there)
   speed_scale: 0.5
   max_rounds_stage2: 5
   max_rounds_stage3: 12

@@ -26,7 +26,7 @@ STAGES: tuple[str, ...] = ("stage1", "stage2", "stage3", "detach")
 OUTCOMES: tuple[str, ...] = (
     "picked",  # fingers closed with the berry past the cutter, moved down to detach
     "skipped",  # stage 2: the berry never entered within max_rounds_stage2 rounds
-    "arm_limit",  # stages 2-3: the arm's vertical or horizontal workspace ended
+    "arm_limit",  # stages 2-3: the arm's workspace ended (a limit, or the arm was blocked)
     "unreachable",  # stage 1: a point outside the workspace (refused, nothing commanded)
     "target_not_found",  # the target was not in view at the start
     "timeout",  # a motion, servo or the fingers did not finish in time

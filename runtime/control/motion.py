@@ -30,6 +30,11 @@ class MotionTimeout(RuntimeError):
     """A move, a servo or the fingers did not finish in time; the arm was stopped."""
 
 
+class MotionBlocked(MotionTimeout):
+    """A move made no progress (the tip moved less than ``stall_distance`` in ``stall_time``
+    while still away from its goal): something, a table or a branch, holds the arm."""
+
+
 @dataclass
 class SensorWatch:
     """What the IR sensors showed at any poll during a motion."""
@@ -99,13 +104,27 @@ class Motion:
         self.arm.move_joints(q_goal, self.control.speed_scale)
         watch = SensorWatch()
         t0 = self.clock.now()
+        c = self.control
+        window = (t0, self.tip())
         while self.arm.is_moving():
             self.poll(watch)
-            if self.clock.now() - t0 > self.control.move_timeout:
+            now, tip = self.clock.now(), self.tip()
+            if now - window[0] >= c.stall_time:
+                moved = float(np.linalg.norm(tip - window[1]))
+                away = float(np.linalg.norm(np.asarray(p) - tip))
+                if moved < c.stall_distance and away > 2 * c.stall_distance:
+                    self.arm.stop()
+                    self.log.event(self.stage, "blocked", label=label, goal=p, tip=tip)
+                    raise MotionBlocked(
+                        f"move {label!r} blocked at {np.round(tip, 4).tolist()}, "
+                        f"{away:.4f} m short of {np.round(p, 4).tolist()}"
+                    )
+                window = (now, tip)
+            if now - t0 > c.move_timeout:
                 self.arm.stop()
                 self.log.event(self.stage, "timeout", label=label, goal=p)
                 raise MotionTimeout(f"move {label!r} to {np.round(p, 4).tolist()} timed out")
-            self.clock.sleep(self.control.dt)
+            self.clock.sleep(c.dt)
         self.poll(watch)
         return watch
 

@@ -7,7 +7,7 @@ names (the table :data:`POLICIES`), and turns every way a pick can end into a
     stage1 ─► stage2 ─► stage3 ─► detach ─► picked
        │         │         │
        │         ├─ 5 rounds without the berry inside ─► skipped
-       │         └─ workspace ends ──────────────────┬─► arm_limit
+       │         └─ workspace ends (or arm blocked) ─┬─► arm_limit
        │                   └─ not past the cutter ───┘
        └─ a point outside the workspace ─► unreachable (nothing commanded)
 
@@ -29,7 +29,7 @@ from strawpick.runtime.control.context import STAGES, PickAbort, PickContext, Pi
 from strawpick.runtime.control.eyes import TargetNotFound
 from strawpick.runtime.control.hybrid import Hybrid, HybridPlus
 from strawpick.runtime.control.kinematics import Unreachable, forward, inverse
-from strawpick.runtime.control.motion import MotionTimeout
+from strawpick.runtime.control.motion import MotionBlocked, MotionTimeout
 from strawpick.runtime.control.policy import Policy
 from strawpick.runtime.control.selection import select_target
 from strawpick.runtime.hardware import PerceptionSource, Robot
@@ -57,6 +57,9 @@ def _run_stages(ctx: PickContext, policy: Policy) -> tuple[str, str]:
         return outcome, str(exc)
     except TargetNotFound as exc:
         return "target_not_found", str(exc)
+    except MotionBlocked as exc:
+        # above the target the working space ends where the arm is held (the table, a branch)
+        return ("timeout" if ctx.stage == "stage1" else "arm_limit"), str(exc)
     except MotionTimeout as exc:
         return "timeout", str(exc)
 

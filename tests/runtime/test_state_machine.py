@@ -42,6 +42,7 @@ class World:
     lose_target_above: float | None = None  # tip height at which tracking drops the target
     never_enters: bool = False
     cutter: float = CUTTER
+    ceiling: float | None = None  # the underside of the table: the arm cannot rise above it
     on_open: list = field(default_factory=list)  # scripts run when the fingers open
     moves: list = field(default_factory=list)
     trace: list = field(default_factory=list)
@@ -60,6 +61,8 @@ class World:
                 self.goal = None
         else:
             self.q = self.q + self.qd * dt
+        if self.ceiling is not None and self.q[2] > self.ceiling:
+            self.q = np.array([self.q[0], self.q[1], self.ceiling])
         if not within_limits(SCARA, self.q, tol=1e-9):
             self.violations.append(self.q.copy())
         self.obstacles = [self.shoved(b) for b in self.obstacles]
@@ -270,6 +273,15 @@ def test_arm_limit_in_stage3():
     assert "arm_limit" in names(r, "stage3")
     assert max(p[2] for p in world.trace) == pytest.approx(SCARA.z_limits[1])
     assert "cut" not in names(r)  # never closed on an unchecked berry
+
+
+def test_an_arm_held_by_the_table_is_its_working_space_limit():
+    world = World(TARGET, [], cutter=0.5, ceiling=0.25)
+    r = run(world)
+    assert r.outcome == "arm_limit" and "blocked" in names(r, "stage3")
+    blocked = next(e for e in r.events if e["name"] == "blocked")
+    assert blocked["tip"][2] == pytest.approx(0.25)
+    assert r.duration_s < PickingConfig().control.move_timeout  # found by the stall check
 
 
 def test_unreachable_target_is_refused_without_a_motion():
