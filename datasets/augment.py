@@ -153,26 +153,39 @@ def crop_resize(image: np.ndarray, p: AugmentParams, net_wh: tuple[int, int]) ->
     image's mean colour, and resize it to ``net_wh`` (bilinear)."""
     oh, ow = image.shape[:2]
     sw, sh = ow - p.pleft - p.pright, oh - p.ptop - p.pbot
-    mean = image.reshape(-1, image.shape[2]).mean(axis=0)
-    cropped = np.empty((sh, sw, image.shape[2]), dtype=image.dtype)
-    cropped[...] = np.round(mean).astype(image.dtype)
+    if sw < 1 or sh < 1:
+        raise ValueError(f"crop {p} leaves no image of a {ow}x{oh} source (jitter/resize too big)")
+    mean = [float(round(v)) for v in cv2.mean(image)[: image.shape[2]]]
     x0, y0 = max(0, p.pleft), max(0, p.ptop)
     x1, y1 = min(ow, p.pleft + sw), min(oh, p.ptop + sh)
-    if x1 > x0 and y1 > y0:
-        cropped[y0 - p.ptop : y1 - p.ptop, x0 - p.pleft : x1 - p.pleft] = image[y0:y1, x0:x1]
+    if x1 <= x0 or y1 <= y0:
+        cropped = np.empty((sh, sw, image.shape[2]), dtype=image.dtype)
+        cropped[...] = np.array(mean, dtype=image.dtype)
+    else:
+        cropped = cv2.copyMakeBorder(
+            image[y0:y1, x0:x1],
+            y0 - p.ptop,
+            p.ptop + sh - y1,
+            x0 - p.pleft,
+            p.pleft + sw - x1,
+            cv2.BORDER_CONSTANT,
+            value=mean,
+        )
     return cv2.resize(cropped, net_wh, interpolation=cv2.INTER_LINEAR)
 
 
 def shift_hsv(image: np.ndarray, dhue: float, dsat: float, dexp: float) -> np.ndarray:
     """darknet's colour change of an RGB uint8 image: hue + dhue turns (wrapping), saturation
-    x dsat, value x dexp (saturating at 255)."""
+    x dsat, value x dexp (saturating at 255); per-channel lookup tables on OpenCV's 8-bit HSV."""
     if dhue == 0 and dsat == 1 and dexp == 1:
         return image
-    hsv = cv2.cvtColor(image, cv2.COLOR_RGB2HSV).astype(np.float32)
-    hsv[..., 0] = np.mod(hsv[..., 0] + 180.0 * dhue, 180.0)
-    hsv[..., 1] = np.clip(hsv[..., 1] * dsat, 0, 255)
-    hsv[..., 2] = np.clip(hsv[..., 2] * dexp, 0, 255)
-    return cv2.cvtColor(np.round(hsv).astype(np.uint8), cv2.COLOR_HSV2RGB)
+    levels = np.arange(256, dtype=np.float64)
+    lut_h = np.mod(np.round(levels + 180.0 * dhue), 180).astype(np.uint8)
+    lut_s = np.clip(np.round(levels * dsat), 0, 255).astype(np.uint8)
+    lut_v = np.clip(np.round(levels * dexp), 0, 255).astype(np.uint8)
+    h, s, v = cv2.split(cv2.cvtColor(image, cv2.COLOR_RGB2HSV))
+    hsv = cv2.merge([cv2.LUT(h, lut_h), cv2.LUT(s, lut_s), cv2.LUT(v, lut_v)])
+    return cv2.cvtColor(hsv, cv2.COLOR_HSV2RGB)
 
 
 # --- albumentations transforms with fixed (pre-drawn) parameters ------------------------------
