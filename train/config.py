@@ -50,6 +50,7 @@ class TrainConfig:
     scale_cls: bool = False  # scale class deltas by cls_normalizer (darknet does not)
     workers: int = spec(2, lo=0, hi=64, help="data loader worker processes")
     eval_every: int = spec(1000, lo=1, help="steps between evaluations")
+    eval_at_end: bool = True
     checkpoint_every: int = spec(100, lo=1, help="steps between last.pt checkpoints")
     train_split: str = "train"
     valid_split: str = "valid"

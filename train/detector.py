@@ -261,9 +261,10 @@ def train_one_epoch(run: Run, stop_after: int | None = None) -> None:
             run.log.step(row)
         if stop_after is not None and run.step >= stop_after:
             return  # an interruption: no checkpoint beyond the last periodic one
-        if run.step % run.config.eval_every == 0 or run.step == run.max_steps:
+        at_end = run.step == run.max_steps
+        if run.step % run.config.eval_every == 0 or (at_end and run.config.eval_at_end):
             evaluate_and_save(run)
-        elif run.step % run.config.checkpoint_every == 0:
+        elif at_end or run.step % run.config.checkpoint_every == 0:
             save_state(run, "last")
 
 
@@ -287,7 +288,7 @@ def evaluate_and_save(run: Run) -> None:
             run.best_map = score
             save_state(run, "best")
             write_eval_outputs(result, dets, run.valid_tds, run.out / "eval_best")
-        write_eval_outputs(result, dets, run.valid_tds, run.out / "eval_last")
+        write_eval_outputs(result, dets, run.valid_tds, run.out / "eval_last", plot=False)
     save_state(run, "last")
 
 

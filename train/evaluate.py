@@ -146,9 +146,13 @@ def evaluate(
 
 
 def write_eval_outputs(
-    result: EvalResult, dets: Sequence[Detections], tds: DetectionTorchDataset, out: Path
+    result: EvalResult,
+    dets: Sequence[Detections],
+    tds: DetectionTorchDataset,
+    out: Path,
+    plot: bool = True,
 ) -> dict[str, Path]:
-    """metrics.json, detections.json (original pixels) and pr_curves.png under ``out``."""
+    """metrics.json, detections.json (original pixels) and (``plot``) pr_curves.png in ``out``."""
     out.mkdir(parents=True, exist_ok=True)
     names = result.class_names
     metrics = {
@@ -172,7 +176,8 @@ def write_eval_outputs(
                 }
             )
     paths["detections"].write_text(json.dumps(records))
-    paths["pr_curves"] = plot_pr_curves(result.curves, names, out / "pr_curves.png")
+    if plot:
+        paths["pr_curves"] = plot_pr_curves(result.curves, names, out / "pr_curves.png")
     return paths
 
 
