@@ -1,0 +1,143 @@
+"""The simulated arm, gripper and clock: protocols, limits, FK agreement, pushing and cutting."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from strawpick.runtime.control.kinematics import forward, inverse
+from strawpick.runtime.hardware import Arm, Clock, Gripper
+from strawpick.sim_eval import scenario as S
+from strawpick.sim_eval.robot import SimArm, SimClock, SimGripper
+from strawpick.sim_eval.world import World
+
+
+def _rig(scn: S.Scenario) -> tuple[World, SimArm, SimGripper, SimClock]:
+    world = World(scn)
+    return world, SimArm(world), SimGripper(world), SimClock(world)
+
+
+def _wait(arm: SimArm, clock: SimClock, limit: float = 10.0) -> None:
+    start = clock.now()
+    while arm.is_moving():
+        clock.sleep(0.02)
+        assert clock.now() - start < limit, "motion did not finish"
+
+
+def _go(arm: SimArm, clock: SimClock, point: np.ndarray, speed: float = 1.0) -> None:
+    arm.move_joints(inverse(arm.cfg, point, near=arm.joints().q), speed)
+    _wait(arm, clock)
+
+
+def _far() -> S.Scenario:
+    """One berry far from the arm's test motions."""
+    return S.custom([S.Placement(0.3, 0.33, 0.36)])
+
+
+def test_implements_the_runtime_protocols() -> None:
+    world, arm, gripper, clock = _rig(_far())
+    assert isinstance(arm, Arm) and isinstance(gripper, Gripper) and isinstance(clock, Clock)
+    t0 = clock.now()
+    clock.sleep(0.1)
+    assert clock.now() == pytest.approx(t0 + 0.1)
+    with pytest.raises(ValueError, match="outside the joint limits"):
+        arm.move_joints(np.array([0.0, 0.0, 0.9]))
+    with pytest.raises(ValueError, match="speed_scale"):
+        arm.move_joints(arm.joints().q, 0.0)
+
+
+def test_commanded_joints_are_reached_and_tip_agrees_with_kinematics() -> None:
+    world, arm, _, clock = _rig(_far())
+    rng = np.random.default_rng(0)
+    speed = arm.cfg.speed
+    for _ in range(3):
+        goal = np.array([rng.uniform(0.3, 1.2), rng.uniform(0.3, 2.2), rng.uniform(0.02, 0.2)])
+        arm.move_joints(goal)
+        peak = np.zeros(3)
+        while arm.is_moving():
+            clock.sleep(0.01)
+            peak = np.maximum(peak, np.abs(arm.joints().qd))
+        q = arm.joints().q
+        np.testing.assert_allclose(q, goal, atol=1e-3)
+        assert np.linalg.norm(world.tip() - forward(arm.cfg, q)) < 1e-3
+        assert np.all(peak <= speed * 1.1)  # the speed limit holds (servo overshoot < 10 %)
+
+
+def test_velocity_command_is_held_then_stopped() -> None:
+    world, arm, _, clock = _rig(_far())
+    arm.command_velocity(np.array([0.2, 0.0, 0.05]))
+    clock.sleep(0.5)
+    q0 = arm.joints().q
+    clock.sleep(0.5)
+    np.testing.assert_allclose((arm.joints().q - q0) / 0.5, [0.2, 0.0, 0.05], atol=5e-3)
+    arm.stop()
+    clock.sleep(0.5)
+    assert not arm.is_moving()
+
+
+def test_closed_gripper_pushes_an_obstacle_and_leaves_another_truss_alone() -> None:
+    obstacle = S.Placement(0.0, 0.31, 0.34, truss=0)
+    other = S.Placement(-0.09, 0.31, 0.34, truss=1)
+    world, arm, gripper, clock = _rig(S.custom([obstacle, other]))
+    assert gripper.state().opening_radius == 0.0
+    level = world.berry_center(0) + np.array([0.0, 0.0, 0.015])  # the closed cone at its centre
+    _go(arm, clock, level + np.array([0.05, 0.0, -0.10]))
+    _go(arm, clock, level + np.array([0.05, 0.0, 0.0]))
+    before = {b: world.berry_center(b) for b in (0, 1)}
+    arm.move_joints(inverse(arm.cfg, level + np.array([-0.01, 0.0, 0.0]), arm.joints().q), 0.3)
+    touched, moved, other = False, 0.0, 0.0
+    while arm.is_moving():
+        clock.sleep(0.01)
+        touched |= "gripper" in world.contacts(0)
+        moved = max(moved, float(np.linalg.norm(world.berry_center(0) - before[0])))
+        other = max(other, float(np.linalg.norm(world.berry_center(1) - before[1])))
+    assert touched
+    assert moved > 0.015  # pushed aside
+    assert other < 5e-4  # a berry on another truss stays put
+    assert not world.is_cut(0)
+
+
+def test_closing_around_a_peduncle_above_the_cutter_cuts_only_that_berry() -> None:
+    target = S.Placement(0.0, 0.30, 0.33, peduncle=0.07)
+    neighbour = S.Placement(0.045, 0.30, 0.33, "unripe", 0.025, 0.007, peduncle=0.07)
+    world, arm, gripper, clock = _rig(S.custom([target, neighbour]))
+    bottom = world.berry_box(0).bottom_center
+    _go(arm, clock, bottom - np.array([0.0, 0.0, 0.03]))
+    gripper.open()
+    clock.sleep(0.5)
+    assert gripper.state().opening_radius == pytest.approx(gripper.cfg.r_gri, abs=1e-3)
+    calyx_z = world.berry_pose(0)[0][2]
+    top = bottom.copy()
+    top[2] = calyx_z - gripper.cfg.cutter_z + 0.012  # cutter plane 12 mm above the calyx
+    arm.move_joints(inverse(arm.cfg, top, arm.joints().q), 0.5)
+    inside_seen = False
+    while arm.is_moving():
+        clock.sleep(0.02)
+        inside_seen |= gripper.state().berry_inside
+    state = gripper.state()
+    assert inside_seen and state.berry_inside and state.passed_cutter
+    assert world.in_cavity(0) and not world.in_cavity(1)
+    gripper.close()
+    clock.sleep(0.05)
+    assert gripper.state().busy
+    while gripper.state().busy:
+        clock.sleep(0.02)
+    assert world.is_cut(0) and not world.is_cut(1)
+    _go(arm, clock, top - np.array([0.0, 0.0, 0.03]))  # move down to detach
+    clock.sleep(0.3)
+    assert world.in_cavity(0)  # the cut berry rides in the gripper
+    assert world.berry_box(0).top_z < calyx_z - 0.02
+    assert world.berry_box(1).top_z == pytest.approx(calyx_z, abs=0.01)  # still on the plant
+
+
+def test_closing_with_the_berry_below_the_cutter_cuts_nothing() -> None:
+    world, arm, gripper, clock = _rig(S.custom([S.Placement(0.0, 0.30, 0.33)]))
+    bottom = world.berry_box(0).bottom_center
+    _go(arm, clock, bottom - np.array([0.0, 0.0, 0.03]))
+    gripper.open()
+    clock.sleep(0.4)
+    _go(arm, clock, bottom + np.array([0.0, 0.0, 0.01]), 0.5)  # only the tip in the ring
+    assert not gripper.state().passed_cutter
+    gripper.close()
+    clock.sleep(0.6)
+    assert not world.is_cut(0)

@@ -1,0 +1,135 @@
+"""The strawberry world: seeded scenes, determinism, peduncle dynamics, RoI layout, ground truth."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from strawpick.sim_eval import scenario as S
+from strawpick.sim_eval.world import World, WorldConfig
+from strawpick.types import Berry3D
+
+R_GRI = 0.0175
+SMALL = S.ScenarioConfig(n_background=1, n_leaves=1)
+
+
+@pytest.mark.parametrize("kind", S.KINDS)
+def test_same_seed_same_scene_and_trajectory(kind: str) -> None:
+    a = S.generate(kind, 11, SMALL)
+    assert a == S.generate(kind, 11, SMALL)
+    assert a != S.generate(kind, 12, SMALL)
+    scn = S.with_shake(a, 0.004, 1.5)
+    cfg = WorldConfig(settle_s=0.3)
+    runs = []
+    for _ in range(2):
+        world = World(scn, cfg)
+        world.data.qvel[world._free_dof[0]] = 0.05  # a swing, so the trajectory is not trivial
+        world.run(0.4)
+        runs.append(world.data.qpos.copy())
+    np.testing.assert_array_equal(runs[0], runs[1])
+    assert np.all(np.isfinite(runs[0]))
+
+
+def test_unknown_kind_is_an_error() -> None:
+    with pytest.raises(ValueError, match="'pyramid' is not one of"):
+        S.generate("pyramid", 0)
+
+
+def _pendulum_world() -> World:
+    """A 20 g berry on a 5 cm peduncle, alone."""
+    return World(S.custom([S.Placement(0.0, 0.30, 0.35, mass=0.02, peduncle=0.05)]))
+
+
+def test_berry_swings_like_a_pendulum_and_settles() -> None:
+    world = _pendulum_world()
+    assert world.berry_speed(0) < 0.01  # settled during reset
+    body = world._body[0]
+    pivot = world._peduncle_points(0)[0]
+    length = float(np.linalg.norm(world.data.xipos[body] - pivot))
+    assert 0.055 < length < 0.075  # peduncle + calyx-to-centre of mass
+    world.data.qvel[world._free_dof[0]] = 0.1
+    xs, ts = [], []
+    for _ in range(int(4.0 / world.timestep)):
+        world.step()
+        xs.append(world.data.xipos[body, 0] - pivot[0])
+        ts.append(world.time)
+    x, t = np.array(xs), np.array(ts)
+    up = t[1:][(x[:-1] < 0) & (x[1:] >= 0)]
+    period = float(np.median(np.diff(up[:5])))
+    expected = 2 * np.pi * np.sqrt(length / 9.81)
+    assert abs(period - expected) / expected < 0.15
+    first = np.ptp(x[: int(0.6 / world.timestep)])
+    last = np.ptp(x[-int(0.6 / world.timestep) :])
+    assert first > 0.01 and last < 0.001  # from a 1 cm swing to under 1 mm within 4 s
+
+
+def _horizontal(berry: S.BerrySpec, target: S.BerrySpec) -> float:
+    return float(np.hypot(*(np.subtract(berry.top[:2], target.top[:2]))))
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_obstacles_lie_in_the_paper_layers(seed: int) -> None:
+    scn = S.generate("cluster", seed, S.ScenarioConfig(layer_counts=(2, 2, 2), n_background=3))
+    target = scn.berry(scn.target)
+    t_bottom, t_top = target.top[2] - target.length, target.top[2]
+    for b in scn.berries[1:]:
+        c = b.center
+        if b.layer == "bottom":
+            assert t_bottom - 0.08 <= c[2] < t_bottom
+            assert _horizontal(b, target) <= 2 * R_GRI + 1e-9
+        elif b.layer == "central":
+            assert t_bottom <= c[2] <= t_top
+            assert _horizontal(b, target) <= 2 * R_GRI + b.width / 2
+        elif b.layer == "top":
+            assert t_top < b.top[2] - b.length <= t_top + 0.04
+            assert _horizontal(b, target) <= 3 * R_GRI + 1e-9
+        else:
+            assert _horizontal(b, target) > 3 * R_GRI + 0.03
+    for i, a in enumerate(scn.berries):
+        for b in scn.berries[i + 1 :]:
+            assert not S._overlaps(a, b, gap=0.0)
+
+
+def test_berry_sizes_and_classes() -> None:
+    berries = [b for seed in range(10) for b in S.generate("cluster", seed).berries]
+    ripe = [b for b in berries if b.cls == "ripe"]
+    unripe = [b for b in berries if b.cls == "unripe"]
+    assert ripe and unripe
+    assert all(0.025 <= b.length <= 0.040 and 0.012 <= b.mass <= 0.025 for b in ripe)
+    assert all(0.012 <= b.length <= 0.030 for b in unripe)
+    assert all(b.rgba[0] > 2 * b.rgba[1] for b in ripe)  # red
+    assert all(b.rgba[1] >= b.rgba[0] * 0.8 for b in unripe)  # green to white
+
+
+def test_generator_options_touching_same_truss() -> None:
+    cfg = S.ScenarioConfig(layer_counts=(0, 1, 0), p_touching=1.0, p_same_truss=1.0, n_background=0)
+    scn = S.generate("central", 3, cfg)
+    target, obstacle = scn.berries[0], scn.berries[1]
+    assert obstacle.truss == target.truss
+    assert _horizontal(obstacle, target) == pytest.approx(
+        (target.width + obstacle.width) / 2 + 0.0005
+    )
+
+
+def test_ground_truth_accessors() -> None:
+    scn = S.custom(
+        [
+            S.Placement(0.0, 0.31, 0.34),
+            S.Placement(0.05, 0.31, 0.34, "unripe", 0.025, 0.006, truss=1),
+        ]
+    )
+    world = World(scn)
+    box = world.berry_box(0)
+    assert box.size[2] == pytest.approx(0.035, abs=0.002)
+    assert box.top_z == pytest.approx(0.34, abs=0.005)  # hangs where placed, trusses sag a little
+    oracle = world.oracle_berries()
+    assert [b.track_id for b in oracle] == [0, 1]
+    assert all(isinstance(b, Berry3D) for b in oracle)
+    assert [b.cls for b in oracle] == ["ripe", "unripe"]
+    assert world.truss_of(1) == 1 and not world.is_cut(0)
+    assert world.contacts(0) == set()
+    world.cut(1)
+    world.run(0.5)
+    assert world.is_cut(1) and [b.track_id for b in world.oracle_berries()] == [0]
+    assert world.berry_box(1).center[2] < 0.2  # fell
+    assert "floor" in world.contacts(1) or world.berry_box(1).center[2] < -0.3
