@@ -112,7 +112,11 @@ class Motion:
             if now - window[0] >= c.stall_time:
                 moved = float(np.linalg.norm(tip - window[1]))
                 away = float(np.linalg.norm(np.asarray(p) - tip))
-                if moved < c.stall_distance and away > 2 * c.stall_distance:
+                if moved < c.stall_distance and away <= 2 * c.stall_distance:
+                    # at the goal and still: contact jitter keeps the driver "moving"
+                    self.log.add("command", stage=self.stage, op="settled", label=label, tip=tip)
+                    break
+                if moved < c.stall_distance:
                     self.arm.stop()
                     self.log.event(self.stage, "blocked", label=label, goal=p, tip=tip)
                     raise MotionBlocked(
