@@ -8,8 +8,17 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from strawpick.datasets import FORMATS, DatasetError, DetectionSet, read_dataset, write_dataset
+from strawpick.datasets import (
+    FORMATS,
+    DatasetError,
+    DetectionSet,
+    Sample,
+    read_dataset,
+    write_dataset,
+)
 from strawpick.datasets.formats import convert, detect_format
 
 # YOLO stores normalised coordinates with 6 decimals: at most 0.5e-6 * 96 px of error
@@ -186,3 +195,30 @@ def test_yolo_lists_with_darknet_style_and_outside_paths(tmp_path, make_set):
         ("train.txt", "line 2"),
         ("train.txt", "line 3"),
     ]
+
+
+@settings(max_examples=15, deadline=None)
+@given(
+    width=st.integers(8, 300),
+    height=st.integers(8, 300),
+    unit_boxes=st.lists(
+        st.tuples(*[st.floats(0.0, 1.0)] * 4, st.integers(0, 2)), min_size=0, max_size=6
+    ),
+    fmt=st.sampled_from(FORMATS),
+)
+def test_any_boxes_round_trip(tmp_path_factory, width, height, unit_boxes, fmt):
+    import cv2
+
+    root = tmp_path_factory.mktemp("prop")
+    cv2.imwrite(str(root / "im.png"), np.zeros((height, width, 3), np.uint8))
+    boxes, classes = [], []
+    for a, b, c, d, cls in unit_boxes:
+        x1, x2 = sorted((a * width, c * width))
+        y1, y2 = sorted((b * height, d * height))
+        if x2 - x1 > 0.01 and y2 - y1 > 0.01:
+            boxes.append([x1, y1, x2, y2])
+            classes.append(cls)
+    sample = Sample("im.png", width, height, np.array(boxes), np.array(classes))
+    ds = DetectionSet(root, ("a", "b", "c"), (sample,))
+    write_dataset(ds, root, fmt)
+    assert_same_boxes(ds, read_dataset(root, fmt))
