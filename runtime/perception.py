@@ -23,6 +23,7 @@ import numpy as np
 
 from strawpick import CLASS_NAMES
 from strawpick.config import check_range, spec
+from strawpick.runtime.detector import DetectorConfig
 from strawpick.runtime.hardware import Camera
 from strawpick.runtime.localisation import Localisation, LocalisationConfig, localise
 from strawpick.runtime.tracking.tracker import Tracker, TrackerConfig
@@ -47,8 +48,12 @@ class FeatureExtractor(Protocol):
 
 @dataclass(frozen=True)
 class PerceptionConfig:
-    """The loop's parameters; the detector's own thresholds live with the detector."""
+    """The loop's parameters (``perception.yaml`` of a bundle). ``detector`` configures the
+    ONNX detector when the loop is built from model files (ignored for other detectors);
+    descriptor_threads: ONNX Runtime intra-op threads of the descriptor."""
 
+    detector: DetectorConfig = field(default_factory=DetectorConfig)
+    descriptor_threads: int = spec(1, lo=0, hi=256)
     localisation: LocalisationConfig = field(default_factory=LocalisationConfig)
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
     ripe_class: int = spec(0, lo=0, help="class index of ripe berries (tracked, pickable)")
