@@ -34,13 +34,28 @@ def _train_configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, help="data order, augmentation and initial weights")
 
 
+def _yaml_mapping(path: Path) -> dict:
+    """The raw mapping of a YAML file of TrainConfig fields (validated with the flags)."""
+    import yaml
+
+    from strawpick.config import ConfigError
+
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path}: not valid YAML: {exc}") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: expected a mapping of TrainConfig fields")
+    return data
+
+
 def _train_run(args: argparse.Namespace) -> int:
-    from strawpick.config import from_mapping, load_yaml, to_mapping
+    from strawpick.config import from_mapping
     from strawpick.train.config import TrainConfig
     from strawpick.train.detector import train_detector
 
     try:
-        base = to_mapping(load_yaml(TrainConfig, args.config)) if args.config else {}
+        base = _yaml_mapping(args.config) if args.config else {}
         cli = {
             "cfg": args.cfg,
             "data": args.data,
@@ -60,7 +75,9 @@ def _train_run(args: argparse.Namespace) -> int:
             **base,
             **{k: str(v) if isinstance(v, Path) else v for k, v in cli.items() if v is not None},
         }
-        result = train_detector(from_mapping(TrainConfig, values, "command line"))
+        result = train_detector(
+            from_mapping(TrainConfig, values, str(args.config or "command line"))
+        )
     except _EXPECTED as exc:
         print(f"strawpick train detector: {exc}", file=sys.stderr)
         return 1
