@@ -63,7 +63,7 @@ def load(path: Path) -> Loaded:
     for k, im in enumerate(doc["images"]):
         name = str(im.get("file_name", "")).replace("\\", "/")
         image = relative_inside(root, root / name)
-        if image is None or Path(name).is_absolute():
+        if image is None:
             msg = f"file_name {name!r} points outside the dataset folder (refused)"
             _field_error(issues, rel, f"images[{k}].file_name", msg, "outside-root")
         elif not (root / image).is_file():

@@ -68,7 +68,7 @@ def _image_of(root: Path, rel: str, doc: dict, issues: list[Issue]) -> str | Non
         return None
     target = (root / rel).parent / image_path
     image = relative_inside(root, target)
-    if image is None or Path(image_path).is_absolute():
+    if image is None:
         msg = f"imagePath {image_path!r} points outside the dataset folder (refused)"
         issues.append(Issue("error", rel, "imagePath", msg, "outside-root"))
         return None
