@@ -71,7 +71,7 @@ def image_issues(loaded: Loaded) -> list[Issue]:
     first_of: dict[str, str] = {}
     for s in loaded.dataset.samples:
         path = loaded.dataset.root / s.image
-        image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+        image = cv2.imread(str(path), cv2.IMREAD_COLOR)  # as training reads it (EXIF applied)
         if image is None:
             msg = "unreadable image (cannot be decoded)"
             issues.append(Issue("error", s.image, "", msg, "unreadable-image"))

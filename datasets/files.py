@@ -20,6 +20,7 @@ from typing import Any
 
 IMAGE_EXTS = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp")
 SPLIT_NAMES = ("train", "valid")
+EXIF_ORIENTATION = 0x0112
 
 
 def is_image(path: Path) -> bool:
@@ -39,12 +40,16 @@ def list_images(root: Path) -> list[str]:
 
 
 def image_size(path: Path) -> tuple[int, int]:
-    """(width, height) from the image header; raises OSError when it cannot be read."""
+    """(width, height) from the image header, as decoders that honour the EXIF orientation
+    (OpenCV, darknet, labelme) see it; raises OSError when it cannot be read."""
     from PIL import Image
 
     try:
         with Image.open(path) as im:
-            return int(im.width), int(im.height)
+            width, height = int(im.width), int(im.height)
+            if im.getexif().get(EXIF_ORIENTATION, 1) in (5, 6, 7, 8):  # rotated a quarter turn
+                width, height = height, width
+            return width, height
     except FileNotFoundError:
         raise
     except Exception as exc:  # PIL raises several types for corrupt files

@@ -222,3 +222,22 @@ def test_any_boxes_round_trip(tmp_path_factory, width, height, unit_boxes, fmt):
     ds = DetectionSet(root, ("a", "b", "c"), (sample,))
     write_dataset(ds, root, fmt)
     assert_same_boxes(ds, read_dataset(root, fmt))
+
+
+def test_exif_rotated_jpeg_has_the_size_decoders_see(tmp_path):
+    from PIL import Image
+
+    from strawpick.datasets.check import check_dataset
+    from strawpick.datasets.files import image_size
+
+    root = tmp_path / "exif"
+    root.mkdir()
+    exif = Image.Exif()
+    exif[0x0112] = 6  # stored 60x40, shown rotated a quarter turn: 40x60
+    Image.new("RGB", (60, 40), (200, 30, 30)).save(root / "r.jpg", exif=exif)
+    assert image_size(root / "r.jpg") == (40, 60)
+    (root / "obj.names").write_text("ripe\n")
+    (root / "r.txt").write_text("0 0.5 0.5 0.5 0.5\n")
+    ds = read_dataset(root, "yolo")
+    assert (ds.samples[0].width, ds.samples[0].height) == (40, 60)
+    assert check_dataset(root).ok
