@@ -65,11 +65,15 @@ class CheckReport:
         return "\n".join([*lines, self.summary()])
 
 
-def image_issues(loaded: Loaded) -> list[Issue]:
-    """Decode every image, compare its size with the labels', and find duplicate images."""
+def image_issues(loaded: Loaded, progress: bool = False) -> list[Issue]:
+    """Decode every image, compare its size with the labels', and find duplicate images
+    (``progress``: a progress bar on stderr)."""
+    from tqdm import tqdm
+
     issues = []
     first_of: dict[str, str] = {}
-    for s in loaded.dataset.samples:
+    samples = loaded.dataset.samples
+    for s in tqdm(samples, desc="checking images", unit="img", disable=not progress, leave=False):
         path = loaded.dataset.root / s.image
         image = cv2.imread(str(path), cv2.IMREAD_COLOR)  # as training reads it (EXIF applied)
         if image is None:
@@ -98,10 +102,12 @@ def _report(loaded: Loaded, issues: list[Issue]) -> CheckReport:
     return CheckReport(ds.root, loaded.fmt, tuple(issues), len(ds.samples), n_boxes, per_class)
 
 
-def check_dataset(path: str | Path, fmt: str | None = None) -> CheckReport:
+def check_dataset(
+    path: str | Path, fmt: str | None = None, *, progress: bool = False
+) -> CheckReport:
     """Every problem of the dataset at ``path`` (format detected when ``fmt`` is None)."""
     loaded = load_dataset(path, fmt)
-    return _report(loaded, [*loaded.issues, *image_issues(loaded)])
+    return _report(loaded, [*loaded.issues, *image_issues(loaded, progress)])
 
 
 def _fixed_sample(s: Sample) -> tuple[Sample, int, int]:
@@ -119,14 +125,14 @@ def _fixed_sample(s: Sample) -> tuple[Sample, int, int]:
 
 
 def fix_dataset(
-    path: str | Path, out: str | Path, fmt: str | None = None
+    path: str | Path, out: str | Path, fmt: str | None = None, *, progress: bool = False
 ) -> tuple[CheckReport, list[str]]:
     """Write a repaired copy of the dataset to the new folder ``out`` in the same format.
 
     Returns the check of the source and the list of changes made.
     """
     loaded = load_dataset(path, fmt)
-    report = _report(loaded, [*loaded.issues, *image_issues(loaded)])
+    report = _report(loaded, [*loaded.issues, *image_issues(loaded, progress)])
     ds = loaded.dataset
     if not ds.class_names:
         raise ValueError(f"{ds.root}: no class names, nothing to fix against:\n{report.format()}")

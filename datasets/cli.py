@@ -79,10 +79,10 @@ def _check_run(args: argparse.Namespace) -> int:
     from strawpick.datasets.check import check_dataset, fix_dataset
 
     if args.fix is None:
-        report = check_dataset(args.dataset, args.format)
+        report = check_dataset(args.dataset, args.format, progress=True)
         print(report.format())
         return 0 if report.ok else 1
-    report, changes = fix_dataset(args.dataset, args.fix, args.format)
+    report, changes = fix_dataset(args.dataset, args.fix, args.format, progress=True)
     print(report.format())
     print(f"\n--fix: {len(changes)} changes written to {args.fix}:")
     for change in changes:
