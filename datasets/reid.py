@@ -15,7 +15,8 @@ Identities never cross splits (train, validation and query/gallery hold differen
 query and gallery hold different crops of the same berries. Crops are named in time order
 (``<identity>_<frame:06d>.png`` by :class:`IdentityWriter`), and queries are taken from the
 later half of a berry's crops with the gallery from the earlier half, so a query is never the
-next video frame of a gallery crop.
+next video frame of a gallery crop (later crops not taken as queries are left out of the test
+for the same reason).
 """
 
 from __future__ import annotations
@@ -106,7 +107,8 @@ def split_identities(
     """Assign identity names to ``train``, ``validation`` and ``test`` by the given fractions.
 
     Identities with a single crop can only train. Every held-out split with a positive
-    fraction gets at least one identity when enough identities have two crops or more.
+    fraction gets at least one identity when enough identities have two crops or more, and
+    at least one identity is always left to train on.
     """
     if any(f < 0 for f in fractions) or not np.isclose(sum(fractions), 1.0):
         raise ValueError(f"split fractions {fractions} must be >= 0 and sum to 1")
@@ -117,6 +119,11 @@ def split_identities(
     n = len(names)
     n_val = min(len(order), max(int(fractions[1] > 0), round(fractions[1] * n)))
     n_test = min(len(order) - n_val, max(int(fractions[2] > 0), round(fractions[2] * n)))
+    while len(order) - n_val - n_test + len(single) < 1 and (n_val or n_test):
+        if n_test >= n_val:  # keep one identity to train on, shrinking the larger part
+            n_test -= 1
+        else:
+            n_val -= 1
     if len(order) - n_val - n_test + len(single) < 1:
         raise ValueError(f"{n} identities are too few to keep one for training")
     return {
