@@ -72,6 +72,7 @@ class Recorder:
         self._speeds: deque[tuple[float, float]] = deque(maxlen=60)
         self._history: deque[tuple[float, np.ndarray]] = deque(maxlen=200)
         self._peak: Checkpoint | None = None
+        self._closes: list[tuple[float, dict[str, Checkpoint]]] = []
         self._peak_z = -np.inf
         self._next_traj = 0.0
         self.sample()
@@ -79,12 +80,18 @@ class Recorder:
     # --- ground truth -------------------------------------------------------------------------
 
     def inside(self, berry: int) -> bool:
+        """The berry's centre is inside the gripper: under the ring plane, within the open
+        ring's radius for the first 15 mm below it, within the cavity's radius deeper down,
+        above the cavity's floor."""
         w = self.world
         c, tip = w.berry_center(berry), w.tip()
         g = w.cfg.gripper
-        radius = max(w.ring_radius(), g.cavity_radius)
-        floor = tip[2] + g.cutter_z - g.cavity_depth - 0.005
-        return bool(np.hypot(*(c[:2] - tip[:2])) < radius and floor < c[2] < tip[2])
+        below = float(tip[2] - c[2])
+        floor = -g.cutter_z + g.cavity_depth + 0.005
+        if not 0.0 < below < floor:
+            return False
+        radius = max(w.ring_radius(), g.r_gri) if below < 0.015 else g.cavity_radius
+        return bool(np.hypot(*(c[:2] - tip[:2])) < radius)
 
     def captured(self) -> tuple[int, ...]:
         return tuple(b for b in self.others if not self.world.is_cut(b) and self.inside(b))
@@ -149,13 +156,13 @@ class Recorder:
         self.opened = True
 
     def on_close(self) -> None:
-        if not self.opened or "stage3" in self.checkpoints:
+        """Remember the state at every close after the fingers opened; :meth:`finish` takes
+        the last one made at the top (the detach), not a retreat's close further down."""
+        if not self.opened:
             return
-        if "stage1" not in self.checkpoints:
-            self.checkpoints["stage1"] = self.state("stage1")
-        if "stage2" not in self.checkpoints:
-            self.checkpoints["stage2"] = self.state("stage2")
-        self.checkpoints["stage3"] = self.state("stage3")
+        tip_z = float(self.world.tip()[2])
+        states = {n: self.state(n) for n in ("stage1", "stage2", "stage3")}
+        self._closes.append((tip_z, states))
 
     def on_snapshot(self, snap: Snapshot) -> None:
         w = self.world
@@ -194,11 +201,17 @@ class Recorder:
         t_start: float,
         t_end: float,
     ) -> Trace:
-        """The trace; checkpoints never reached get the state at the highest tip reached."""
+        """The trace. The stage-3 checkpoint is the last close at the highest tip reached
+        (within 10 mm); a checkpoint never reached gets the state at the highest tip."""
+        top = [st for z, st in self._closes if z >= self._peak_z - 0.01]
+        found = dict(self.checkpoints)
+        if top:
+            for name, cp in top[-1].items():
+                found.setdefault(name, cp)
         cps = []
         for name in ("stage1", "stage2", "stage3"):
-            if name in self.checkpoints:
-                cps.append(self.checkpoints[name])
+            if name in found:
+                cps.append(found[name])
             else:
                 base = self._peak or self.state(name, reached=False)
                 cps.append(Checkpoint(**{**base.__dict__, "name": name, "reached": False}))
