@@ -197,7 +197,7 @@ def _arm(scara: ScaraConfig, grip: GripperConfig) -> list[str]:
         f'<body name="gripper" pos="{scara.l2} 0 0.06" gravcomp="1">',
         f'<joint name="z" type="slide" axis="0 0 1" range="{lo[2]} {hi[2]}" armature="4" '
         'damping="20"/>',
-        '<site name="tip" size="0.002" rgba="1 1 0 1"/>',
+        '<site name="tip" size="0.002" rgba="1 1 0 0"/>',
         *_gripper(grip),
         "</body></body></body></body>",
     ]
@@ -263,8 +263,9 @@ def _camera_and_light(scn: Scenario, cam: CameraConfig) -> list[str]:
         f'focalpixel="{intr.fx:.6g} {intr.fy:.6g}" resolution="{intr.width} {intr.height}" '
         'sensorsize="0.004 0.003"/>',
         f'<light name="led" pos="{_f(led)}" dir="{_f(direction)}" diffuse="{_f(rgb)}" '
-        'specular="0.2 0.2 0.2" castshadow="false" attenuation="1 0 0.5" cutoff="70" '
-        'exponent="2"/>',
+        'specular="0.3 0.3 0.3" castshadow="false" cutoff="75" exponent="1"/>',
+        f'<light name="tunnel" pos="0 0.3 1.2" dir="0 0 -1" directional="true" '
+        f'diffuse="{_f(rgb * 0.35)}" specular="0 0 0" castshadow="false"/>',
     ]
 
 

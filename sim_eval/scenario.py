@@ -361,7 +361,7 @@ def generate(kind: str, seed: int, cfg: ScenarioConfig | None = None) -> Scenari
             for _ in range(2)
         )
     light = LightSpec(
-        float(rng.uniform(0.5, 1.0)), float(rng.uniform(4000, 6500)), float(rng.uniform(0.05, 0.25))
+        float(rng.uniform(0.6, 1.1)), float(rng.uniform(4000, 6500)), float(rng.uniform(0.1, 0.3))
     )
     return Scenario(
         kind,

@@ -1,0 +1,251 @@
+"""Synthetic labelled data from the strawberry world: detection sets, re-ID crops, MOT sequences.
+
+Output folder::
+
+    OUT/detection/yolo/       YOLO txt (+ box_meta.json sidecar)   exact visible boxes from the
+    OUT/detection/labelme/    labelme JSON                         segmentation render
+    OUT/masks/<image>.png     16-bit instance masks (berry id + 1, 0 background), if asked
+    OUT/reid/<identity>/...   one folder of crops per berry (strawpick.datasets.reid)
+    OUT/mot/<seq>/            img1/000001.jpg, gt/gt.txt, seqinfo.ini (MOTChallenge)
+    OUT/synth_config.yaml     the config that made it
+
+Every box is the box of the berry's visible pixels in the segmentation render (pixel edges), with
+its occlusion ratio (1 - visible pixels / projected outline pixels) in ``box_meta``; a box whose
+visible fraction is under ``visibility_threshold`` is kept and marked ``visible: false``. A
+berry with no visible pixel is not in the image and gets no box. The same seed gives the same
+dataset: scenes, lighting, camera jitter and motions all come from ``seed``.
+"""
+
+from __future__ import annotations
+
+import shutil
+from collections.abc import Iterator
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+from tqdm import tqdm
+
+from strawpick import CLASS_NAMES
+from strawpick.config import check_range, save_yaml, spec
+from strawpick.datasets import DetectionSet, Sample, write_dataset
+from strawpick.datasets.reid import IdentityWriter, identity_writer
+from strawpick.runtime.control.kinematics import inverse
+from strawpick.sim_eval.camera import BerryView, SimCamera, berry_views
+from strawpick.sim_eval.rig import CameraConfig
+from strawpick.sim_eval.robot import SimArm, SimClock, SimGripper
+from strawpick.sim_eval.scenario import KINDS, ScenarioConfig, generate
+from strawpick.sim_eval.world import World, WorldConfig
+
+
+@dataclass(frozen=True)
+class SynthConfig:
+    images: int = spec(100, lo=0, hi=10_000_000, help="detection images")
+    seed: int = 0
+    frames_per_scene: int = spec(4, lo=1, hi=1000, help="images taken from one scene")
+    visibility_threshold: float = spec(0.3, lo=0.0, hi=1.0, help="below: marked not visible")
+    sequences: int = spec(2, lo=0, hi=100_000, help="MOT tracking sequences")
+    sequence_frames: int = spec(45, lo=2, hi=100_000)
+    fps: float = spec(15.0, unit="Hz", lo=1.0, hi=120.0)
+    reid: bool = True
+    reid_min_visibility: float = spec(0.6, lo=0.0, hi=1.0)
+    reid_min_size: int = spec(12, unit="px", lo=1, hi=1000)
+    masks: bool = False
+    camera_jitter: float = spec(0.015, unit="m", lo=0.0, hi=0.2)
+    jpeg_quality: int = spec(95, lo=10, hi=100)
+
+    def __post_init__(self) -> None:
+        check_range(self)
+
+
+@dataclass(frozen=True)
+class Labelled:
+    """One rendered frame with its ground truth. views: every berry with a visible pixel."""
+
+    color: np.ndarray
+    segmentation: np.ndarray
+    views: tuple[BerryView, ...]
+
+
+def _world(rng: np.random.Generator, kind: str, seed: int, jitter: float) -> World:
+    """A randomised scene: kind, clutter, leaves, lighting (from its seed), camera pose."""
+    cfg = ScenarioConfig(n_background=int(rng.integers(2, 9)), n_leaves=int(rng.integers(2, 9)))
+    scn = generate(kind, seed, cfg)
+    cam = CameraConfig()
+    cam = replace(
+        cam,
+        position=tuple(np.add(cam.position, rng.normal(0, jitter, 3)).tolist()),
+        look_at=tuple(np.add(cam.look_at, rng.normal(0, jitter, 3)).tolist()),
+    )
+    world = World(scn, WorldConfig(camera=cam, settle_s=0.6))
+    for b in world.berry_ids:  # every berry starts swinging a little
+        dof = world._free_dof[b]
+        world.data.qvel[dof : dof + 2] = rng.normal(0.0, 0.04, 2)
+    return world
+
+
+def render_labelled(world: World, camera: SimCamera) -> Labelled:
+    """The camera's frame (with sensor noise) and each visible berry's ground truth."""
+    color = camera.grab().color
+    seg = camera.render_segmentation()
+    views = tuple(v for v in berry_views(world, seg, camera.intrinsics) if v.visible_pixels > 0)
+    return Labelled(color, seg, views)
+
+
+def _sample(image: str, frame: Labelled, threshold: float, scene: int) -> Sample:
+    h, w = frame.segmentation.shape
+    boxes = [v.visible_xyxy for v in frame.views]
+    meta = tuple(
+        {
+            "occlusion": round(v.occlusion, 4),
+            "visible": bool(1.0 - v.occlusion >= threshold),
+            "track_id": int(v.berry),
+            "scene": scene,
+        }
+        for v in frame.views
+    )
+    classes = [CLASS_NAMES.index(v.cls) for v in frame.views]
+    return Sample(image, w, h, np.array(boxes, float).reshape(-1, 4), np.array(classes), meta)
+
+
+def _write_image(path: Path, rgb: np.ndarray, quality: int) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if not cv2.imwrite(str(path), rgb[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, quality]):
+        raise OSError(f"{path}: could not write the image")
+
+
+def _mask_png(world: World, frame: Labelled) -> np.ndarray:
+    """(H, W) uint16: berry id + 1 where its fruit is seen, 0 elsewhere."""
+    out = np.zeros(frame.segmentation.shape, np.uint16)
+    for b in world.berry_ids:
+        out[frame.segmentation == world.model.geom(f"berry{b}_fruit").id] = b + 1
+    return out
+
+
+def _crops(
+    writer: IdentityWriter | None, frame: Labelled, identity: str, index: int, cfg: SynthConfig
+) -> None:
+    if writer is None:
+        return
+    for v in frame.views:
+        x1, y1, x2, y2 = (int(c) for c in v.visible_xyxy)  # type: ignore[union-attr]
+        if 1.0 - v.occlusion < cfg.reid_min_visibility or min(x2 - x1, y2 - y1) < cfg.reid_min_size:
+            continue
+        writer.add(f"{identity}_b{v.berry:02d}", index, frame.color[y1:y2, x1:x2])
+
+
+def _scenes(cfg: SynthConfig) -> Iterator[tuple[int, np.random.Generator, str]]:
+    n_scenes = -(-cfg.images // cfg.frames_per_scene)
+    for scene in range(n_scenes):
+        rng = np.random.default_rng([cfg.seed, 1, scene])
+        yield scene, rng, KINDS[scene % len(KINDS)]
+
+
+def write_detection(cfg: SynthConfig, out: Path, writer: IdentityWriter | None) -> DetectionSet:
+    """Render ``cfg.images`` images into a staging folder and write them as YOLO and labelme."""
+    staging = out / ".staging"
+    samples: list[Sample] = []
+    bar = tqdm(total=cfg.images, desc="synth images", unit="img")
+    for scene, rng, kind in _scenes(cfg):
+        world = _world(rng, kind, cfg.seed * 100_003 + scene, cfg.camera_jitter)
+        camera = SimCamera(world, rng)
+        for f in range(min(cfg.frames_per_scene, cfg.images - len(samples))):
+            world.run(float(rng.uniform(0.1, 0.5)))
+            frame = render_labelled(world, camera)
+            image = f"images/{scene:05d}_{f:02d}.jpg"
+            _write_image(staging / image, frame.color, cfg.jpeg_quality)
+            if cfg.masks:
+                mask = out / "masks" / f"{scene:05d}_{f:02d}.png"
+                mask.parent.mkdir(parents=True, exist_ok=True)
+                cv2.imwrite(str(mask), _mask_png(world, frame))
+            samples.append(_sample(image, frame, cfg.visibility_threshold, scene))
+            _crops(writer, frame, f"s{scene:05d}", f, cfg)
+            bar.update(1)
+        camera.close()
+    bar.close()
+    ds = DetectionSet(staging, CLASS_NAMES, tuple(samples))
+    for fmt in ("yolo", "labelme"):
+        write_dataset(ds, out / "detection" / fmt, fmt)
+    shutil.rmtree(staging)
+    return DetectionSet(out / "detection" / "yolo", CLASS_NAMES, tuple(samples))
+
+
+def _push_waypoints(world: World) -> list[np.ndarray]:
+    """A closed-gripper push through the target's cluster and back: (3,) tip points, arm frame."""
+    box = world.berry_box(world.scenario.target)
+    c = box.center
+    side = np.array([0.045, 0.0, 0.0])
+    level = np.array([0.0, 0.0, 0.012])
+    return [c + side - [0, 0, 0.08], c + side + level, c - side + level, c - side - [0, 0, 0.08]]
+
+
+def write_sequence(cfg: SynthConfig, out: Path, index: int, writer: IdentityWriter | None) -> Path:
+    """One MOTChallenge sequence: berries swinging and being pushed by the closed gripper."""
+    rng = np.random.default_rng([cfg.seed, 2, index])
+    kind = ("cluster", "swing", "central", "bottom")[index % 4]
+    world = _world(rng, kind, cfg.seed * 100_003 + 50_000 + index, cfg.camera_jitter)
+    camera, arm, clock = SimCamera(world, rng), SimArm(world), SimClock(world)
+    SimGripper(world)
+    name = f"sim-{index:04d}"
+    root = out / "mot" / name
+    waypoints = _push_waypoints(world)
+    try:  # start below the cluster, so that the push happens during the sequence
+        arm.move_joints(inverse(arm.cfg, waypoints.pop(0), near=arm.joints().q))
+        while arm.is_moving() and clock.now() < 4.0:
+            clock.sleep(0.05)
+    except ValueError:
+        waypoints.clear()
+    lines: list[str] = []
+    for frame_no in range(1, cfg.sequence_frames + 1):
+        if not arm.is_moving() and waypoints:
+            try:
+                arm.move_joints(inverse(arm.cfg, waypoints.pop(0), near=arm.joints().q), 0.4)
+            except ValueError:
+                waypoints.clear()  # unreachable for this camera/scene: only the swing remains
+        clock.sleep(1.0 / cfg.fps)
+        frame = render_labelled(world, camera)
+        _write_image(root / "img1" / f"{frame_no:06d}.jpg", frame.color, cfg.jpeg_quality)
+        for v in frame.views:
+            x1, y1, x2, y2 = v.visible_xyxy  # type: ignore[misc]
+            lines.append(
+                f"{frame_no},{v.berry + 1},{x1:g},{y1:g},{x2 - x1:g},{y2 - y1:g},1,"
+                f"{CLASS_NAMES.index(v.cls) + 1},{1.0 - v.occlusion:.4f}"
+            )
+        _crops(writer, frame, f"q{index:04d}", frame_no, cfg)
+    camera.close()
+    (root / "gt").mkdir(parents=True, exist_ok=True)
+    (root / "gt" / "gt.txt").write_text("\n".join(lines) + "\n")
+    intr = world.cfg.camera.intrinsics
+    (root / "seqinfo.ini").write_text(
+        f"[Sequence]\nname={name}\nimDir=img1\nframeRate={cfg.fps:g}\n"
+        f"seqLength={cfg.sequence_frames}\nimWidth={intr.width}\nimHeight={intr.height}\n"
+        "imExt=.jpg\n"
+    )
+    return root
+
+
+def synthesise(cfg: SynthConfig, out: str | Path) -> dict[str, Any]:
+    """Write the whole synthetic dataset into ``out`` (which must not exist or be empty)."""
+    out = Path(out)
+    if out.exists() and any(out.iterdir()):
+        raise FileExistsError(f"{out}: output folder exists and is not empty; choose a new one")
+    out.mkdir(parents=True, exist_ok=True)
+    save_yaml(cfg, out / "synth_config.yaml")
+    with identity_writer(out / "reid") as writer:
+        active = writer if cfg.reid else None
+        ds = write_detection(cfg, out, active) if cfg.images else None
+        seqs = [
+            write_sequence(cfg, out, i, active)
+            for i in tqdm(range(cfg.sequences), desc="synth sequences")
+        ]
+        identities = len(writer.counts)
+    if not cfg.reid:
+        shutil.rmtree(out / "reid", ignore_errors=True)
+    return {
+        "images": len(ds.samples) if ds else 0,
+        "boxes": sum(len(s.boxes_xyxy) for s in ds.samples) if ds else 0,
+        "sequences": len(seqs),
+        "identities": identities,
+    }
