@@ -96,6 +96,49 @@ def _key(line: str) -> str:
     return text.split("=", 1)[0] if "=" in text and text[0] not in "#;" else ""
 
 
+Bounds = tuple[str, int, int]  # section kind, header line index, end line index
+
+
+def _sections(lines: list[str]) -> list[Bounds]:
+    heads = [
+        (ln.strip().strip("[] \t\r\n").lower(), i)
+        for i, ln in enumerate(lines)
+        if ln.strip().startswith("[")
+    ]
+    ends = [i for _, i in heads[1:]] + [len(lines)]
+    return [(kind, start, end) for (kind, start), end in zip(heads, ends, strict=True)]
+
+
+def _value(lines: list[str], section: Bounds, key: str) -> str | None:
+    for line in lines[section[1] : section[2]]:
+        if _key(line) == key:
+            return "".join(line.split()).split("=", 1)[1].split("#", 1)[0]
+    return None
+
+
+def _plan_masks(
+    lines: list[str], bounds: list[Bounds], k: int
+) -> tuple[dict[int, str], dict[int, int]]:
+    """New ``mask=`` per [yolo] header line and ``filters=`` per feeding [convolutional]."""
+    yolos = [b for b in bounds if b[0] == "yolo"]
+    if k % len(yolos):
+        raise ValueError(f"{k} anchors cannot be shared by {len(yolos)} [yolo] layers")
+    per = k // len(yolos)
+
+    def first_mask(b: Bounds) -> int:
+        return min(int(v) for v in (_value(lines, b, "mask") or "0").split(","))
+
+    masks, filters = {}, {}
+    for rank, b in enumerate(sorted(yolos, key=first_mask)):
+        masks[b[1]] = ",".join(str(rank * per + j) for j in range(per))
+        classes = int(_value(lines, b, "classes") or 20)
+        convs = [c for c in bounds if c[0] in ("convolutional", "conv") and c[1] < b[1]]
+        if not convs:
+            raise ValueError("no [convolutional] before a [yolo] layer")
+        filters[convs[-1][1]] = per * (classes + 5)
+    return masks, filters
+
+
 def rewrite_cfg_anchors(text: str, anchors_value: str, k: int) -> str:
     """The cfg text with every [yolo] section's ``anchors=`` and ``num=`` replaced.
 
@@ -105,43 +148,12 @@ def rewrite_cfg_anchors(text: str, anchors_value: str, k: int) -> str:
     each [yolo] layer becomes ``(k / layers) * (classes + 5)``.
     """
     lines = text.splitlines(keepends=True)
-    sections: list[tuple[str, int]] = []  # (kind, line index of its header)
-    for i, line in enumerate(lines):
-        s = line.strip()
-        if s.startswith("["):
-            sections.append((s.strip("[] \t\r\n").lower(), i))
-    bounds = [
-        (kind, start, (sections[j + 1][1] if j + 1 < len(sections) else len(lines)))
-        for j, (kind, start) in enumerate(sections)
-    ]
+    bounds = _sections(lines)
     yolos = [b for b in bounds if b[0] == "yolo"]
     if not yolos:
         raise ValueError("the cfg has no [yolo] section")
-
-    def value(start: int, end: int, key: str) -> str | None:
-        for line in lines[start:end]:
-            if _key(line) == key:
-                return "".join(line.split()).split("=", 1)[1].split("#", 1)[0]
-        return None
-
-    old_num = int(value(yolos[0][1], yolos[0][2], "num") or 1)
-    new_masks: dict[int, str] = {}
-    new_filters: dict[int, int] = {}
-    if k != old_num:
-        if k % len(yolos):
-            raise ValueError(f"{k} anchors cannot be shared by {len(yolos)} [yolo] layers")
-        per = k // len(yolos)
-
-        def first_mask(b: tuple[str, int, int]) -> int:
-            return min(int(v) for v in (value(b[1], b[2], "mask") or "0").split(","))
-
-        for rank, b in enumerate(sorted(yolos, key=first_mask)):
-            new_masks[b[1]] = ",".join(str(rank * per + j) for j in range(per))
-            classes = int(value(b[1], b[2], "classes") or 20)
-            convs = [c for c in bounds if c[0] in ("convolutional", "conv") and c[1] < b[1]]
-            if not convs:
-                raise ValueError("no [convolutional] before a [yolo] layer")
-            new_filters[convs[-1][1]] = per * (classes + 5)
+    same = k == int(_value(lines, yolos[0], "num") or 1)
+    new_masks, new_filters = ({}, {}) if same else _plan_masks(lines, bounds, k)
     out = list(lines)
     for kind, start, end in bounds:
         seen = set()

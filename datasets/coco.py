@@ -40,6 +40,51 @@ def _field_error(issues: list[Issue], file: str, where: str, msg: str, code: str
     issues.append(Issue("error", file, where, msg, code))
 
 
+def _images(doc: dict[str, Any], root: Path, rel: str, issues: list[Issue]) -> dict[Any, dict]:
+    """image id -> {image, w, h, anns} for every usable ``images`` entry."""
+    images: dict[Any, dict[str, Any]] = {}
+    for k, im in enumerate(doc["images"]):
+        name = str(im.get("file_name", "")).replace("\\", "/")
+        image = relative_inside(root, root / name)
+        if image is None:
+            msg = f"file_name {name!r} points outside the dataset folder (refused)"
+            _field_error(issues, rel, f"images[{k}].file_name", msg, "outside-root")
+        elif not (root / image).is_file():
+            msg = f"missing image {image}"
+            _field_error(issues, rel, f"images[{k}].file_name", msg, "missing-image")
+        elif int(im.get("width", 0)) <= 0 or int(im.get("height", 0)) <= 0:
+            msg = f"width/height missing or not positive for {image}"
+            _field_error(issues, rel, f"images[{k}]", msg, "bad-size")
+        else:
+            images[im["id"]] = {"image": image, "w": im["width"], "h": im["height"], "anns": []}
+    return images
+
+
+def _sample(
+    entry: dict[str, Any], cat_index: dict[Any, int], rel: str, issues: list[Issue]
+) -> tuple[Sample, tuple[tuple[str, str], ...]]:
+    boxes, classes, metas, wheres = [], [], [], []
+    if not entry["anns"]:
+        msg = f"no annotations for {entry['image']} (empty label)"
+        issues.append(Issue("info", rel, entry["image"], msg, "empty-label"))
+    for where, ann in entry["anns"]:
+        try:
+            x, y, w, h = (float(v) for v in ann["bbox"])
+        except (KeyError, TypeError, ValueError):
+            msg = f"bbox {ann.get('bbox')!r} is not [x, y, width, height]"
+            _field_error(issues, rel, f"{where}.bbox", msg, "bad-box")
+            continue
+        boxes.append([x, y, x + w, y + h])
+        classes.append(cat_index[ann["category_id"]])
+        metas.append(dict(ann.get("attributes") or {}))
+        wheres.append((rel, f"{where}.bbox"))
+    meta = tuple(metas) if any(metas) else ()
+    sample = Sample(
+        entry["image"], entry["w"], entry["h"], np.array(boxes), np.array(classes), meta
+    )
+    return sample, tuple(wheres)
+
+
 def load(path: Path) -> Loaded:
     """Read a COCO detection dataset, reporting problems."""
     ann_path = find_annotations(path)
@@ -57,23 +102,8 @@ def load(path: Path) -> Loaded:
         if not isinstance(c, dict) or not isinstance(c.get("id"), int) or "name" not in c:
             raise ValueError(f"{ann_path}: categories[{k}] needs an integer id and a name: {c!r}")
     cats = sorted(doc["categories"], key=lambda c: c["id"])
-    names = tuple(str(c["name"]) for c in cats)
     cat_index = {c["id"]: i for i, c in enumerate(cats)}
-    images: dict[Any, dict[str, Any]] = {}
-    for k, im in enumerate(doc["images"]):
-        name = str(im.get("file_name", "")).replace("\\", "/")
-        image = relative_inside(root, root / name)
-        if image is None:
-            msg = f"file_name {name!r} points outside the dataset folder (refused)"
-            _field_error(issues, rel, f"images[{k}].file_name", msg, "outside-root")
-        elif not (root / image).is_file():
-            msg = f"missing image {image}"
-            _field_error(issues, rel, f"images[{k}].file_name", msg, "missing-image")
-        elif int(im.get("width", 0)) <= 0 or int(im.get("height", 0)) <= 0:
-            msg = f"width/height missing or not positive for {image}"
-            _field_error(issues, rel, f"images[{k}]", msg, "bad-size")
-        else:
-            images[im["id"]] = {"image": image, "w": im["width"], "h": im["height"], "anns": []}
+    images = _images(doc, root, rel, issues)
     known_ids = {im.get("id") for im in doc["images"]}
     for k, ann in enumerate(doc["annotations"]):
         where = f"annotations[{k}] (id {ann.get('id')})"
@@ -85,32 +115,13 @@ def load(path: Path) -> Loaded:
             _field_error(issues, rel, f"{where}.image_id", msg, "orphan-label")
         elif ann["image_id"] in images:
             images[ann["image_id"]]["anns"].append((where, ann))
-    samples, box_where, label_files = [], {}, {}
+    samples, box_where = [], {}
     for entry in images.values():
-        boxes, classes, metas, wheres = [], [], [], []
-        if not entry["anns"]:
-            msg = f"no annotations for {entry['image']} (empty label)"
-            issues.append(Issue("info", rel, entry["image"], msg, "empty-label"))
-        for where, ann in entry["anns"]:
-            try:
-                x, y, w, h = (float(v) for v in ann["bbox"])
-            except (KeyError, TypeError, ValueError):
-                msg = f"bbox {ann.get('bbox')!r} is not [x, y, width, height]"
-                _field_error(issues, rel, f"{where}.bbox", msg, "bad-box")
-                continue
-            boxes.append([x, y, x + w, y + h])
-            classes.append(cat_index[ann["category_id"]])
-            metas.append(dict(ann.get("attributes") or {}))
-            wheres.append((rel, f"{where}.bbox"))
-        meta = tuple(metas) if any(metas) else ()
-        sample = Sample(
-            entry["image"], entry["w"], entry["h"], np.array(boxes), np.array(classes), meta
-        )
+        sample, wheres = _sample(entry, cat_index, rel, issues)
         samples.append(sample)
-        box_where[sample.image] = tuple(wheres)
-        label_files[sample.image] = rel
-    ds = DetectionSet(root, names, tuple(samples))
-    return Loaded(ds, tuple(issues), box_where, label_files, "coco")
+        box_where[sample.image] = wheres
+    ds = DetectionSet(root, tuple(str(c["name"]) for c in cats), tuple(samples))
+    return Loaded(ds, tuple(issues), box_where, {s.image: rel for s in samples}, "coco")
 
 
 def to_coco(ds: DetectionSet) -> dict[str, Any]:
