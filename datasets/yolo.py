@@ -170,6 +170,10 @@ def load(path: Path) -> Loaded:
     names = _class_names(root, data, issues)
     entries, splits = _image_list(root, data, issues)
     meta_all = read_json(root / META_FILE) if (root / META_FILE).is_file() else {}
+    if not isinstance(meta_all, dict):
+        msg = "not a mapping of image -> per-box metadata (ignored)"
+        issues.append(Issue("warning", META_FILE, "", msg, "bad-meta"))
+        meta_all = {}
     samples, box_where, label_files = [], {}, {}
     for image, list_file, loc in entries:
         try:
