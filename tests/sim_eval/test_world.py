@@ -133,3 +133,20 @@ def test_ground_truth_accessors() -> None:
     assert world.is_cut(1) and [b.track_id for b in world.oracle_berries()] == [0]
     assert world.berry_box(1).center[2] < 0.2  # fell
     assert "floor" in world.contacts(1) or world.berry_box(1).center[2] < -0.3
+
+
+def test_wind_impulse_and_shaking_platform_move_the_berries() -> None:
+    from dataclasses import replace
+
+    calm = S.custom([S.Placement(0.0, 0.31, 0.35)])
+    windy = replace(calm, disturbances=S.Disturbances(wind=((0.1, 0, (0.05, 0.0, 0.0), 0.1),)))
+    shaken = S.with_shake(calm, 0.01, 2.0)
+    moved = {}
+    for name, scn in (("calm", calm), ("windy", windy), ("shaken", shaken)):
+        world = World(scn)
+        start, moved[name] = world.berry_center(0), 0.0
+        for _ in range(20):
+            world.run(0.02)
+            moved[name] = max(moved[name], float(np.linalg.norm(world.berry_center(0) - start)))
+    assert moved["calm"] < 5e-4
+    assert moved["windy"] > 0.005 and moved["shaken"] > 0.003

@@ -1,0 +1,112 @@
+"""Synthetic data: boxes equal the rendered masks, low-visibility boxes are marked, same seed ->
+same dataset, MOT and re-ID layouts."""
+
+from __future__ import annotations
+
+import argparse
+import configparser
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from strawpick.datasets import read_dataset
+from strawpick.sim_eval import scenario as S
+from strawpick.sim_eval.camera import SimCamera
+from strawpick.sim_eval.synth import SynthConfig, _sample, render_labelled, synthesise
+from strawpick.sim_eval.synth_cli import SYNTH
+from strawpick.sim_eval.world import World
+
+CFG = SynthConfig(images=3, frames_per_scene=2, sequences=1, sequence_frames=4, masks=True, seed=5)
+
+
+@pytest.fixture(scope="module")
+def out(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    root = tmp_path_factory.mktemp("synth") / "a"
+    summary = synthesise(CFG, root)
+    assert summary["images"] == 3 and summary["sequences"] == 1 and summary["boxes"] > 0
+    return root
+
+
+def _files(root: Path) -> dict[str, bytes]:
+    return {
+        str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()
+    }
+
+
+def test_same_seed_same_dataset(out: Path, tmp_path: Path) -> None:
+    synthesise(CFG, tmp_path / "b")
+    assert _files(out) == _files(tmp_path / "b")
+
+
+def _mask_box(mask: np.ndarray) -> np.ndarray:
+    v, u = np.nonzero(mask)
+    return np.array([u.min(), v.min(), u.max() + 1, v.max() + 1], float)
+
+
+@pytest.mark.parametrize("fmt", ["yolo", "labelme"])
+def test_every_box_matches_the_rendered_mask(out: Path, fmt: str) -> None:
+    ds = read_dataset(out / "detection" / fmt, fmt)
+    assert len(ds.samples) == 3
+    n = 0
+    for sample in ds.samples:
+        masks = cv2.imread(
+            str(out / "masks" / (Path(sample.image).stem + ".png")), cv2.IMREAD_UNCHANGED
+        )
+        assert masks.dtype == np.uint16
+        ids = sorted(int(i) - 1 for i in np.unique(masks) if i)
+        assert sorted(sample.meta(i)["track_id"] for i in range(len(sample.boxes_xyxy))) == ids
+        for i, box in enumerate(sample.boxes_xyxy):
+            meta = sample.meta(i)
+            np.testing.assert_allclose(box, _mask_box(masks == meta["track_id"] + 1), atol=1.0)
+            assert 0.0 <= meta["occlusion"] <= 1.0
+            assert meta["visible"] == (1 - meta["occlusion"] >= CFG.visibility_threshold)
+            n += 1
+    assert n > 5
+
+
+def test_low_visibility_boxes_are_marked_not_dropped() -> None:
+    world = World(
+        S.custom([S.Placement(0.0, 0.31, 0.35), S.Placement(0.0, 0.345, 0.355, truss=1)])
+    )  # hidden behind berry 0
+    cam = SimCamera(world)
+    frame = render_labelled(world, cam)
+    sample = _sample("x.jpg", frame, 0.5, 0)
+    meta = {sample.meta(i)["track_id"]: sample.meta(i) for i in range(len(sample.boxes_xyxy))}
+    assert meta[0]["visible"] and meta[0]["occlusion"] < 0.2
+    assert not meta[1]["visible"] and meta[1]["occlusion"] > 0.5
+    cam.close()
+
+
+def test_mot_sequence_and_reid_layout(out: Path) -> None:
+    seq = out / "mot" / "sim-0000"
+    info = configparser.ConfigParser()
+    info.read(seq / "seqinfo.ini")
+    length = int(info["Sequence"]["seqLength"])
+    assert length == 4 and len(list((seq / "img1").glob("*.jpg"))) == 4
+    assert (seq / "img1" / "000001.jpg").is_file()
+    rows = np.loadtxt(seq / "gt" / "gt.txt", delimiter=",").reshape(-1, 9)
+    assert set(rows[:, 0].astype(int)) <= set(range(1, length + 1))
+    assert np.all(rows[:, 1] >= 1) and np.all(rows[:, 4:6] > 0)
+    assert np.all(rows[:, 2] + rows[:, 4] <= 640) and np.all(rows[:, 3] + rows[:, 5] <= 480)
+    assert set(rows[:, 7].astype(int)) <= {1, 2} and np.all((rows[:, 8] >= 0) & (rows[:, 8] <= 1))
+    folders = [p for p in (out / "reid").iterdir() if p.is_dir()]
+    assert folders
+    for folder in folders:
+        crops = list(folder.glob("*.png"))
+        assert crops and all(c.name.startswith(folder.name + "_") for c in crops)
+
+
+def test_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    parser = argparse.ArgumentParser()
+    SYNTH.configure(parser)
+    args = parser.parse_args(
+        ["--out", str(tmp_path / "c"), "--images", "1", "--sequences", "0", "--no-reid"]
+    )
+    assert SYNTH.run(args) == 0
+    assert "1 images" in capsys.readouterr().out
+    assert not (tmp_path / "c" / "reid").exists()
+    assert (tmp_path / "c" / "synth_config.yaml").is_file()
+    assert SYNTH.run(args) == 1  # the folder is not empty now
+    assert "not empty" in capsys.readouterr().err
