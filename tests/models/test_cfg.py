@@ -3,6 +3,8 @@
 from pathlib import Path
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from strawpick.models.cfg import (
     CfgError,
@@ -118,3 +120,27 @@ def test_unknown_option_in_a_file_names_the_path(tmp_path):
     path.write_text(NET + "[upsample]\nstride=2\nscale=0.5\n")
     with pytest.raises(CfgError, match=r"bad\.cfg:7: \[upsample\] option 'scale'"):
         load_cfg(path)
+
+
+@settings(max_examples=15, deadline=None)
+@given(data=st.data())
+def test_whitespace_and_comment_lines_do_not_change_the_parse(data):
+    text = (FIXTURE / "micro-yolov4.cfg").read_text()
+    reference = parse_cfg(text)
+    lines = []
+    for line in text.splitlines():
+        if line and not line.startswith("#"):
+            cut = data.draw(st.integers(0, len(line)))
+            pad = data.draw(st.sampled_from([" ", "\t", "  ", ""]))
+            line = line[:cut] + pad + line[cut:]
+        lines.append(line)
+        if data.draw(st.booleans()):
+            lines.append(data.draw(st.sampled_from(["", "   ", "# note", ";x=1", "\t#[yolo]"])))
+    parsed = parse_cfg("\n".join(lines))
+
+    def fields(block):  # line numbers move with the inserted lines; nothing else may
+        return {k: v for k, v in vars(block).items() if k != "line"}
+
+    assert fields(parsed.net) == fields(reference.net)
+    assert [fields(b) for b in parsed.layers] == [fields(b) for b in reference.layers]
+    assert [type(b) for b in parsed.layers] == [type(b) for b in reference.layers]
