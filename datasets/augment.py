@@ -17,6 +17,7 @@ so a sample is reproducible from its seed.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -191,14 +192,23 @@ def shift_hsv(image: np.ndarray, dhue: float, dsat: float, dexp: float) -> np.nd
 # --- albumentations transforms with fixed (pre-drawn) parameters ------------------------------
 
 
+def albumentations() -> Any:
+    """The albumentations module, imported without its update check: on import it otherwise
+    asks PyPI for a newer version, a network call a training node or robot should not make."""
+    os.environ.setdefault("NO_ALBUMENTATIONS_UPDATE", "1")
+    import albumentations as A
+
+    return A
+
+
 def _transforms() -> tuple[type, type]:
     """The two darknet transforms as albumentations classes (built on first use, so that
     importing this module does not import albumentations)."""
     global _CACHE
     if _CACHE is None:
-        import albumentations as A
+        A = albumentations()
 
-        class DarknetCrop(A.DualTransform):
+        class DarknetCrop(A.DualTransform):  # type: ignore[name-defined]
             """Crop ``params``' rectangle (padding with the mean colour) and resize to the
             network size; boxes follow."""
 
@@ -222,7 +232,7 @@ def _transforms() -> tuple[type, type]:
             def get_transform_init_args_names(self) -> tuple[str, ...]:
                 return ("crop", "net_wh")
 
-        class DarknetHSV(A.ImageOnlyTransform):
+        class DarknetHSV(A.ImageOnlyTransform):  # type: ignore[name-defined]
             """darknet's hue shift and saturation / exposure scaling."""
 
             def __init__(self, dhue: float, dsat: float, dexp: float) -> None:
@@ -252,8 +262,7 @@ def apply_params(
     """Apply one draw to an RGB uint8 image (H, W, 3) and its boxes ((N, 4) xyxy pixels, (N,)
     classes). Returns the (net_h, net_w, 3) image and the kept boxes (xyxy network pixels,
     clipped to the image; boxes under one pixel wide or high dropped) with their classes."""
-    import albumentations as A
-
+    A = albumentations()
     crop_cls, hsv_cls = _transforms()
     steps = [crop_cls(params, net_wh)]
     if params.flip:
