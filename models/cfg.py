@@ -19,6 +19,9 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TypeVar
+
+T = TypeVar("T")
 
 ACTIVATIONS = ("linear", "leaky", "mish", "logistic")
 IOU_LOSSES = ("mse", "iou", "giou", "diou", "ciou")
@@ -104,7 +107,7 @@ class OptionReader:
     def has(self, key: str) -> bool:
         return key in self._options
 
-    def _get(self, key: str, convert: Callable[[str], object], default: object) -> object:
+    def _get(self, key: str, convert: Callable[[str], T], default: T) -> T:
         self._used.add(key)
         if key not in self._options:
             return default
@@ -115,22 +118,22 @@ class OptionReader:
             raise self.error(f"cannot read {value!r} as {convert.__name__}", key) from None
 
     def get_int(self, key: str, default: int) -> int:
-        return int(self._get(key, int, default))  # type: ignore[call-overload]
+        return self._get(key, int, default)
 
     def get_float(self, key: str, default: float) -> float:
-        return float(self._get(key, float, default))  # type: ignore[arg-type]
+        return self._get(key, float, default)
 
     def get_str(self, key: str, default: str, choices: Sequence[str]) -> str:
-        value = str(self._get(key, str, default))
+        value = self._get(key, str, default)
         if value not in choices:
             raise self.error(f"{value!r} is not one of {', '.join(choices)}", key)
         return value
 
     def get_ints(self, key: str, default: tuple[int, ...]) -> tuple[int, ...]:
-        return tuple(self._get(key, _int_list, default))  # type: ignore[call-overload]
+        return self._get(key, _int_list, default)
 
     def get_floats(self, key: str, default: tuple[float, ...]) -> tuple[float, ...]:
-        return tuple(self._get(key, _float_list, default))  # type: ignore[call-overload]
+        return self._get(key, _float_list, default)
 
     def finish(self) -> None:
         for option in self.section.options:
