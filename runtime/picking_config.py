@@ -71,7 +71,7 @@ class ControlConfig:
     stall_time: float = spec(1.0, unit="s", lo=0.05, hi=30.0, help="window of the stall check")
     stall_distance: float = spec(0.001, unit="m", lo=0.0, hi=0.05, help="less is a stall")
     speed_scale: float = spec(0.5, lo=0.01, hi=1.0, help="open-loop moves, x the speed limits")
-    max_rounds_stage2: int = spec(5, lo=1, hi=50, help="rounds without the berry inside")
+    max_rounds_stage2: int = spec(5, lo=1, hi=50, help="rounds (stages 2-3) without the berry")
     max_rounds_stage3: int = spec(12, lo=1, hi=100, help="safety bound on stage-3 rounds")
     detach_down: float = spec(0.03, unit="m", lo=0.0, hi=0.2, help="move down after closing")
     approach_below: float = spec(0.08, unit="m", lo=0.0, hi=0.3, help="pre-approach under P0")

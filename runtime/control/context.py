@@ -110,6 +110,8 @@ class PickContext:
         self.rounds = {"stage1": 0, "stage2": 0, "stage3": 0}
         self.plans: list[dict[str, Any]] = []
         self.watch = SensorWatch()
+        self.berry_seen = False  # the lower IR sensor has seen a berry in this pick
+        self.blind_rounds = 0  # rounds of stages 2-3 before it did
         self.retreat_z: float | None = None
 
     def enter(self, stage: str) -> None:
@@ -127,6 +129,7 @@ class PickContext:
     def sensed(self, watch: SensorWatch) -> SensorWatch:
         """Fold a motion's sensor readings into the stage's and return the stage's."""
         self.watch = self.watch.merge(watch)
+        self.berry_seen |= watch.berry_inside
         return self.watch
 
     def z_max(self) -> float:

@@ -7,8 +7,9 @@
   closed; open there. Without a bottom obstacle: servo to P1,l and open (wide when isolated).
 - stage 2, look-and-move: perceive, plan the lowest drag-push round still ahead, run
   A -> B -> C -> D open loop with the IR sensors polled; when no group is left, rise to the
-  target's top. Done once the tip has passed the central layer with the berry seen inside;
-  after ``max_rounds_stage2`` rounds without it, skip the target.
+  target's top. Done once the tip has passed the central layer (the target's newest top: a
+  berry pushed up keeps stage 2 going). After ``max_rounds_stage2`` rounds of stages 2 and 3
+  without the lower IR sensor ever seeing the berry, skip the target.
 - stage 3, look-and-move as stage 2 in the top layer (k = 2), then rise step by step until the
   berry has passed the cutter or the arm's limit.
 
@@ -98,18 +99,19 @@ class Hybrid(Policy):
     # --- stage 2 -------------------------------------------------------------------------------
 
     def stage2(self, ctx: PickContext) -> None:
+        """Look-and-move through the central layer, until the tip passes the target's top."""
         c, pl = ctx.cfg.control, ctx.cfg.planner
         z_done = -np.inf
         while True:
             view = ctx.eyes.look()
             tip = ctx.motion.tip()
-            inside = ctx.sensed(SensorWatch()).berry_inside or self.berry_inside(ctx)
-            if inside and tip[2] >= view.target.top_z - c.p1_threshold:
-                ctx.log.event("stage2", "passed_layer", tip=tip)
+            if tip[2] >= view.target.top_z - c.p1_threshold:
+                ctx.log.event("stage2", "passed_layer", tip=tip, berry_inside=ctx.berry_seen)
                 return
-            if ctx.rounds["stage2"] >= c.max_rounds_stage2 and not inside:
-                ctx.log.event("stage2", "skip", rounds=ctx.rounds["stage2"])
-                raise PickAbort("skipped", f"no berry inside after {c.max_rounds_stage2} rounds")
+            self.before_round(ctx)
+            if tip[2] >= ctx.z_max() - 1e-4:
+                ctx.log.event("stage2", "arm_limit", tip=tip)
+                raise PickAbort("arm_limit", "the arm's vertical limit in the central layer")
             ctx.rounds["stage2"] += 1
             rounds = plan_central_rounds(
                 view.target, view.obstacles, ctx.cfg.gripper, pl, float(tip[2]), z_done
@@ -122,18 +124,23 @@ class Hybrid(Policy):
                 z_done = rnd.end_z
                 continue
             ctx.log.event("stage2", "round", n=ctx.rounds["stage2"], action="rise")
-            top = view.target.top_z
-            z = top if tip[2] < top - c.p1_threshold else tip[2] + pl.step_z
-            if tip[2] >= ctx.z_max() - 1e-4:
-                ctx.log.event("stage2", "arm_limit", tip=tip)
-                raise PickAbort("arm_limit", "the arm's vertical limit in the central layer")
-            goal = ctx.clip_z(np.array([view.target.center[0], view.target.center[1], z]))
+            t = view.target
+            goal = ctx.clip_z(np.array([t.center[0], t.center[1], t.top_z]))
             ctx.sensed(ctx.motion.move_to(goal, "rise"))
 
-    def berry_inside(self, ctx: PickContext) -> bool:
+    def before_round(self, ctx: PickContext) -> None:
+        """The paper's skip rule, over stages 2 and 3: after ``max_rounds_stage2`` rounds
+        without the lower IR sensor ever seeing the berry, skip the target."""
         watch = SensorWatch()
         ctx.motion.poll(watch)
-        return watch.berry_inside
+        ctx.sensed(watch)
+        if ctx.berry_seen:
+            return
+        limit = ctx.cfg.control.max_rounds_stage2
+        if ctx.blind_rounds >= limit:
+            ctx.log.event(ctx.stage, "skip", rounds=ctx.blind_rounds)
+            raise PickAbort("skipped", f"no berry inside after {limit} rounds")
+        ctx.blind_rounds += 1
 
     # --- stage 3 -------------------------------------------------------------------------------
 
@@ -147,6 +154,7 @@ class Hybrid(Policy):
             )
             if rnd is None:
                 break
+            self.before_round(ctx)
             ctx.rounds["stage3"] += 1
             ctx.record_plan(rnd)
             ctx.log.event("stage3", "round", n=ctx.rounds["stage3"], action="drag_push")

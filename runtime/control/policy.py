@@ -28,6 +28,10 @@ class Policy:
     def stage3(self, ctx: PickContext) -> None:
         raise NotImplementedError
 
+    def before_round(self, ctx: PickContext) -> None:
+        """Called before every look-and-move round of stages 2 and 3 (and every stage-3 rise);
+        the baselines have no round limit."""
+
     # --- shared steps ------------------------------------------------------------------------
 
     def pre_approach(self, ctx: PickContext, first: np.ndarray) -> None:
@@ -56,6 +60,7 @@ class Policy:
             tip = ctx.motion.tip()
             if tip[2] >= ctx.z_max() - 1e-4:
                 break
+            self.before_round(ctx)
             ctx.rounds["stage3"] += 1
             ctx.log.event(ctx.stage, "round", n=ctx.rounds["stage3"], action="rise")
             goal = ctx.clip_z(np.array([xy[0], xy[1], tip[2] + step]))

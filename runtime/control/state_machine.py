@@ -6,7 +6,7 @@ names (the table :data:`POLICIES`), and turns every way a pick can end into a
 
     stage1 ─► stage2 ─► stage3 ─► detach ─► picked
        │         │         │
-       │         ├─ 5 rounds without the berry inside ─► skipped
+       │         ├─ 5 rounds (stages 2-3) without the berry inside ─► skipped
        │         └─ workspace ends (or arm blocked) ─┬─► arm_limit
        │                   └─ not past the cutter ───┘
        └─ a point outside the workspace ─► unreachable (nothing commanded)
@@ -89,7 +89,7 @@ def pick(
         outcome=outcome,
         stage=ctx.stage,
         reason=reason,
-        rounds=dict(ctx.rounds),
+        rounds={**ctx.rounds, "without_berry": ctx.blind_rounds},
         plans=list(ctx.plans),
         events=ctx.log.events(),
         duration_s=float(robot.clock.now() - t0),

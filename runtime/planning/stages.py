@@ -10,6 +10,12 @@ the target's top (the target is enclosed), unless the group starts lower.
 Only obstacles whose bottom lies above ``z_done`` (the end_z of the round just finished; the
 paper's "obstacles above the gripper tip") are planned, so a look-and-move controller moves on
 to the next group; the whole-scene plan chains the rounds the same way.
+
+C and D are at least step_z / 2 above A. On the paper's geometry Eq. 2 always gives that (A is
+the group's lowest bottom, end_z at least gro_high_z + step_z / 2 or just under the next
+group, 10 mm or more higher); it matters when the tip is already above the group's bottom
+(the obstacles sank, or the gripper rose while waiting for the berry), where Eq. 2 alone would
+put C at A's height and the drag would lift nothing past the obstacles.
 """
 
 from __future__ import annotations
@@ -89,6 +95,7 @@ def plan_central_rounds(
             continue
         end_z = end_height(_low_z(obstacles, group), upper, planner.step_z, planner.offset_push)
         start_z = max(z, float(_low_z(obstacles, group).min()))
+        end_z = max(end_z, start_z + planner.step_z / 2)  # see the module docstring
         rnd = drag_push_round(
             target, obstacles, group, "central", start_z, end_z, geom, planner.k_central
         )
@@ -115,7 +122,9 @@ def plan_top_round(
     low = _low_z(obstacles, top)
     order = [top[j] for j in np.argsort(low, kind="stable")]
     start_z = max(tip_z, min(float(low.min()), target.top_z))
-    end_z = end_height(low, None, planner.step_z, planner.offset_push)
+    end_z = max(
+        end_height(low, None, planner.step_z, planner.offset_push), start_z + planner.step_z / 2
+    )
     return drag_push_round(target, obstacles, order, "top", start_z, end_z, geom, planner.k_top)
 
 

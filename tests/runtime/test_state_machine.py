@@ -41,6 +41,7 @@ class World:
     busy_until: float = 0.0
     lose_target_above: float | None = None  # tip height at which tracking drops the target
     never_enters: bool = False
+    pushed_up: bool = False  # the berry rides up on the gripper's tip and never enters
     cutter: float = CUTTER
     ceiling: float | None = None  # the underside of the table: the arm cannot rise above it
     on_open: list = field(default_factory=list)  # scripts run when the fingers open
@@ -66,6 +67,11 @@ class World:
         if not within_limits(SCARA, self.q, tol=1e-9):
             self.violations.append(self.q.copy())
         self.obstacles = [self.shoved(b) for b in self.obstacles]
+        tip = self.tip()
+        lift = tip[2] - self.target.bottom_z
+        near = np.hypot(*(tip[:2] - self.target.center[:2])) < 0.0175
+        if self.pushed_up and near and lift > 0:
+            self.target = Box3D(self.target.center + [0.0, 0.0, lift], self.target.size)
         self.t += dt
         self.trace.append(self.tip())
 
@@ -261,9 +267,19 @@ def test_berry_that_never_enters_is_skipped_after_five_rounds():
     world = World(TARGET, [berry(-0.020, 0.005, 0.185)], never_enters=True)
     r = run(world)
     assert r.outcome == "skipped"
-    assert r.rounds["stage2"] == 5
-    assert names(r, "stage2").count("round") == 5 and "skip" in names(r, "stage2")
+    # a drag-push and the rise through the central layer, then three rises in stage 3
+    assert (r.rounds["stage2"], r.rounds["stage3"], r.rounds["without_berry"]) == (2, 3, 5)
+    assert "skip" in names(r, "stage3") and "cut" not in names(r)
     assert world.opening == 0.0 and world.tip()[2] < TARGET.bottom_z  # retreated and closed
+
+
+def test_berry_pushed_up_by_the_gripper_is_skipped_in_stage2():
+    small = Box3D(TARGET.center, [0.02, 0.02, 0.02])  # each rise lifts it by its height
+    world = World(small, [], pushed_up=True)
+    r = run(world)
+    assert r.outcome == "skipped" and r.rounds["stage2"] == 5
+    assert names(r, "stage2").count("round") == 5 and "skip" in names(r, "stage2")
+    assert world.target.bottom_z > small.bottom_z + 0.05  # it rode up on the gripper
 
 
 def test_arm_limit_in_stage3():
