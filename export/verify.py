@@ -33,12 +33,18 @@ class VerifyReport:
     tolerance: float
     boxes_equal: bool
     n_boxes: tuple[int, ...]
+    kind: str = "detector"
 
     @property
     def ok(self) -> bool:
         return self.max_abs_diff <= self.tolerance and self.boxes_equal
 
     def line(self) -> str:
+        if self.kind == "descriptor":
+            return (
+                f"max abs diff {self.max_abs_diff:.3g} (tolerance {self.tolerance:.3g}); cosine "
+                f"similarity to torch {'> 1 - 1e-5' if self.boxes_equal else 'TOO LOW'}"
+            )
         return (
             f"max abs diff {self.max_abs_diff:.3g} (tolerance {self.tolerance:.3g}); boxes after "
             f"NMS {'identical' if self.boxes_equal else 'DIFFERENT'} on {len(self.n_boxes)} "
@@ -151,7 +157,7 @@ def verify_descriptor(
         scale = max(scale, float(np.abs(ref).max()))
         cos = np.sum(ref * got, 1) / (np.linalg.norm(ref, axis=1) * np.linalg.norm(got, axis=1))
         equal &= bool(np.all(cos > 1 - 1e-5))
-    return VerifyReport(max_diff, rtol * scale, equal, ())
+    return VerifyReport(max_diff, rtol * scale, equal, (), kind="descriptor")
 
 
 def require(report: VerifyReport, what: str) -> VerifyReport:

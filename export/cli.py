@@ -1,0 +1,151 @@
+"""``strawpick export onnx`` and ``strawpick export bundle``.
+
+    strawpick export onnx detector --cfg yolov4-tiny-strawberry --weights W.weights|last.pt
+        --out detector.onnx [--size 416x416] [--output raw|decoded] [--dynamic-batch]
+        [--resize letterbox|resize] [--images DIR] [--precision fp16|int8 --calib-images DIR]
+    strawpick export onnx descriptor [--weights reid.pt] --out descriptor.onnx
+    strawpick export bundle --detector D.onnx [--descriptor R.onnx] --calibration C.yaml
+        [--perception-config P.yaml] [--picking-config runtime.yaml] --out BUNDLE_DIR
+
+Every ONNX export is verified against torch (max abs diff and boxes after NMS printed); a
+disagreement fails the command and leaves no file behind.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from strawpick import CLASS_NAMES
+from strawpick.cli import Command
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT, got {text!r}") from None
+    return w, h
+
+
+def configure_onnx(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("network", choices=("detector", "descriptor"))
+    parser.add_argument("--out", type=Path, required=True, help="the .onnx file to write")
+    parser.add_argument("--cfg", help="darknet cfg (path or bundled name) for .weights")
+    parser.add_argument("--weights", help=".weights, a training checkpoint .pt, or none: random")
+    parser.add_argument("--size", type=_size, help="network input WIDTHxHEIGHT (default: cfg)")
+    parser.add_argument("--output", choices=("raw", "decoded"), default="raw")
+    parser.add_argument("--dynamic-batch", action="store_true")
+    parser.add_argument("--batch", type=int, default=1, help="the static batch size")
+    parser.add_argument("--opset", type=int, default=18)
+    parser.add_argument("--resize", choices=("letterbox", "resize"), default="letterbox")
+    parser.add_argument("--names", type=Path, help="class names file (default: ripe, unripe)")
+    parser.add_argument("--model-version", default="0")
+    parser.add_argument("--train-config", type=Path, help="training YAML whose hash is recorded")
+    parser.add_argument("--images", type=Path, help="real images for the parity check")
+    parser.add_argument("--precision", choices=("fp32", "fp16", "int8"), default="fp32")
+    parser.add_argument("--calib-images", type=Path, help="int8 calibration images")
+    parser.add_argument("--labels", type=Path, help="YOLO dataset folder for AP@0.5 before/after")
+    parser.add_argument("--seed", type=int, default=0, help="seed for random weights")
+
+
+def _export_detector(args: argparse.Namespace) -> Path:
+    from strawpick.export.onnx_export import DetectorExportConfig, config_hash
+    from strawpick.export.pipeline import export_and_verify_detector
+    from strawpick.export.sources import load_detector_source
+    from strawpick.models.zoo import load_names
+
+    source = load_detector_source(args.cfg, args.weights, args.seed)
+    print(f"detector: {source.description}")
+    names = load_names(args.names) if args.names else source.class_names or CLASS_NAMES
+    width, height = args.size or (None, None)
+    config = DetectorExportConfig(
+        input_width=width,
+        input_height=height,
+        output=args.output,
+        dynamic_batch=args.dynamic_batch,
+        batch_size=args.batch,
+        opset=args.opset,
+        resize=args.resize,
+        class_names=tuple(names),
+        model_version=args.model_version,
+        train_config_hash=config_hash(args.train_config) or source.train_config_hash,
+    )
+    fp32 = args.out if args.precision == "fp32" else args.out.with_suffix(".fp32.onnx")
+    export_and_verify_detector(source.model, fp32, config, args.images)
+    if args.precision != "fp32":
+        from strawpick.export.quantise import quantise_detector
+
+        quantise_detector(fp32, args.out, args.precision, args.calib_images, args.labels)
+    return args.out
+
+
+def _export_descriptor(args: argparse.Namespace) -> Path:
+    from strawpick.export.onnx_export import DescriptorExportConfig, config_hash
+    from strawpick.export.pipeline import export_and_verify_descriptor
+    from strawpick.export.sources import load_descriptor_source
+
+    input_hw = (args.size[1], args.size[0]) if args.size else (128, 64)
+    model, train_hash, description = load_descriptor_source(args.weights, input_hw, args.seed)
+    print(f"descriptor: {description}")
+    height, width = model.config.input_hw
+    config = DescriptorExportConfig(
+        dynamic_batch=True,
+        opset=args.opset,
+        model_version=args.model_version,
+        train_config_hash=config_hash(args.train_config) or train_hash,
+    )
+    export_and_verify_descriptor(
+        model,
+        args.out,
+        config,
+        input_width=width,
+        input_height=height,
+        feature_dim=model.config.feature_dim,
+        images=args.images,
+    )
+    return args.out
+
+
+def run_onnx(args: argparse.Namespace) -> int:
+    from strawpick.export.onnx_export import ExportError
+
+    try:
+        path = _export_detector(args) if args.network == "detector" else _export_descriptor(args)
+    except ExportError as exc:
+        print(f"strawpick export onnx: FAILED: {exc}")
+        return 1
+    print(f"wrote {path}")
+    return 0
+
+
+def configure_bundle(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--detector", type=Path, required=True)
+    parser.add_argument("--descriptor", type=Path)
+    parser.add_argument("--calibration", type=Path, required=True, help="camera -> arm YAML")
+    parser.add_argument("--perception-config", type=Path, help="PerceptionConfig YAML")
+    parser.add_argument("--picking-config", type=Path, help="PickingConfig YAML (runtime.yaml)")
+    parser.add_argument("--out", type=Path, required=True, help="the bundle folder")
+    parser.add_argument("--overwrite", action="store_true")
+
+
+def run_bundle(args: argparse.Namespace) -> int:
+    from strawpick.export.bundle import make_bundle
+
+    bundle = make_bundle(
+        args.out,
+        args.detector,
+        args.calibration,
+        args.descriptor,
+        args.perception_config,
+        args.picking_config,
+        args.overwrite,
+    )
+    for name, entry in sorted(bundle.manifest["files"].items()):
+        print(f"  {name:<18} {entry['bytes']:>10} bytes  sha256 {entry['sha256'][:16]}")
+    print(f"bundle {bundle.folder}: verified (strawpick {bundle.manifest['strawpick_version']})")
+    return 0
+
+
+ONNX = Command(configure_onnx, run_onnx)
+BUNDLE = Command(configure_bundle, run_bundle)

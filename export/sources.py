@@ -1,0 +1,94 @@
+"""Where the networks to export come from: darknet files, strawpick checkpoints, or random.
+
+Detector sources:
+
+- ``--cfg X.cfg --weights X.weights``: darknet's own files (cfg by path or bundled name);
+- ``--weights last.pt``: a training checkpoint (``strawpick.detector-checkpoint``; its EMA
+  weights when it has them, its cfg text, class names and training config, whose hash goes
+  into the model metadata) or a ``strawpick.darknet`` model checkpoint;
+- ``--cfg X.cfg`` alone: random weights (timing and tests only; the CLI says so).
+
+Descriptor sources: a ``strawpick.descriptor`` checkpoint, or random weights.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from strawpick.export.onnx_export import ExportError
+from strawpick.models.checkpoint import load_checkpoint as load_model_checkpoint
+from strawpick.models.darknet import Darknet
+from strawpick.models.descriptor import Descriptor, DescriptorConfig
+from strawpick.models.weights import load_darknet_weights
+from strawpick.models.zoo import resolve_cfg
+
+TRAIN_FORMAT = "strawpick.detector-checkpoint"
+
+
+@dataclass
+class DetectorSource:
+    model: Darknet
+    class_names: tuple[str, ...] | None
+    train_config_hash: str
+    description: str
+
+
+def mapping_hash(data: Any) -> str:
+    """sha256 (16 hex) of plain data, independent of key order."""
+    canonical = json.dumps(data, sort_keys=True, separators=(",", ":"), default=str)
+    return hashlib.sha256(canonical.encode()).hexdigest()[:16]
+
+
+def load_detector_source(cfg: str | None, weights: str | None, seed: int = 0) -> DetectorSource:
+    """The Darknet to export (eval mode) and what its files say about it."""
+    if weights is not None and Path(weights).suffix == ".pt":
+        return _from_checkpoint(Path(weights))
+    if cfg is None:
+        raise ExportError("a detector export needs --cfg (with darknet .weights or alone)")
+    torch.manual_seed(seed)
+    model = Darknet.from_file(str(resolve_cfg(cfg)))
+    if weights is None:
+        return DetectorSource(model.eval(), None, "", f"{cfg} with RANDOM weights (seed {seed})")
+    load_darknet_weights(model, weights)
+    return DetectorSource(model.eval(), None, "", f"{cfg} + {weights}")
+
+
+def _from_checkpoint(path: Path) -> DetectorSource:
+    if not path.is_file():
+        raise ExportError(f"{path}: no such checkpoint")
+    data = torch.load(path, map_location="cpu", weights_only=True)
+    if isinstance(data, dict) and data.get("format") == TRAIN_FORMAT:
+        model = Darknet.from_text(data["cfg_text"], str(path))
+        ema = data.get("ema") or {}
+        state = ema.get("module") if ema else None
+        model.load_state_dict(state or data["model"])
+        names = tuple(data["class_names"]) if data.get("class_names") else None
+        which = "EMA" if state else "model"
+        return DetectorSource(
+            model.eval(),
+            names,
+            mapping_hash(data.get("config", {})),
+            f"{path} ({which} weights, step {data.get('step')})",
+        )
+    model, _ = load_model_checkpoint(path)
+    return DetectorSource(model.eval(), None, "", str(path))
+
+
+def load_descriptor_source(
+    checkpoint: str | None, input_hw: tuple[int, int] = (128, 64), seed: int = 0
+) -> tuple[Descriptor, str, str]:
+    """(descriptor in eval mode, training-config hash, description)."""
+    if checkpoint is None:
+        torch.manual_seed(seed)
+        model = Descriptor(DescriptorConfig(input_hw=input_hw))
+        return model.eval(), "", f"descriptor {input_hw} with RANDOM weights (seed {seed})"
+    from strawpick.train.reid_checkpoint import load_descriptor, read_descriptor_checkpoint
+
+    data = read_descriptor_checkpoint(checkpoint)
+    return load_descriptor(checkpoint), mapping_hash(data.get("train", {})), str(checkpoint)

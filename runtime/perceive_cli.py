@@ -1,0 +1,201 @@
+"""``strawpick perceive``: the perception loop on a RealSense, a recording or the simulator.
+
+    strawpick perceive --source realsense | recording DIR | sim [--bundle DIR | --model M.onnx]
+                       [--descriptor D.onnx] [--calibration C.yaml] [--show | --out DIR]
+
+Writes annotated frames (boxes, track ids, arm-frame positions) and ``snapshots.jsonl`` (one
+snapshot per frame) under ``--out``; ``--show`` opens a window instead (needs an OpenCV build
+with GUI support). The simulator is imported only for ``--source sim``, inside :func:`run`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from strawpick.cli import Command
+from strawpick.config import load_yaml
+from strawpick.types import Berry3D, Snapshot
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--source",
+        nargs="+",
+        required=True,
+        metavar="KIND",
+        help="realsense | recording DIR | sim [KIND [SEED]]",
+    )
+    parser.add_argument("--bundle", type=Path, help="a deployment bundle (strawpick export bundle)")
+    parser.add_argument("--model", type=Path, help="a detector ONNX file (instead of --bundle)")
+    parser.add_argument("--descriptor", type=Path, help="a descriptor ONNX file (with --model)")
+    parser.add_argument("--calibration", type=Path, help="camera -> arm YAML (with --model)")
+    parser.add_argument("--config", type=Path, help="perception YAML (with --model)")
+    parser.add_argument("--target", type=int, help="track id to follow as the target")
+    parser.add_argument("--frames", type=int, default=0, help="stop after N frames (0: all)")
+    parser.add_argument("--record", type=Path, help="also record the session into this folder")
+    view = parser.add_mutually_exclusive_group()
+    view.add_argument("--show", action="store_true", help="show annotated frames in a window")
+    view.add_argument("--out", type=Path, help="write annotated frames and snapshots.jsonl")
+
+
+def berry_record(b: Berry3D) -> dict[str, Any]:
+    return {
+        "cls": b.cls,
+        "track_id": b.track_id,
+        "score": round(b.score, 4),
+        "center_m": [round(float(v), 5) for v in b.box.center],
+        "size_m": [round(float(v), 5) for v in b.box.size],
+        "box_xyxy": None if b.box_xyxy is None else [round(float(v), 2) for v in b.box_xyxy],
+    }
+
+
+def snapshot_record(index: int, s: Snapshot) -> dict[str, Any]:
+    """One JSONL line: the snapshot in the arm frame, with latencies in milliseconds."""
+    return {
+        "frame": index,
+        "timestamp_s": s.timestamp,
+        "target": None if s.target is None else berry_record(s.target),
+        "target_stale": s.target_stale,
+        "berries": [berry_record(b) for b in s.berries],
+        "n_obstacles": len(s.obstacles),
+        "latency_ms": {k: round(v * 1000, 3) for k, v in s.latency_s.items()},
+    }
+
+
+def annotate(color_rgb: np.ndarray, snapshot: Snapshot) -> np.ndarray:
+    """A BGR image with each berry's box, class, track id and arm-frame centre in mm."""
+    image = np.ascontiguousarray(color_rgb[:, :, ::-1])
+    for b in snapshot.berries:
+        if b.box_xyxy is None:
+            continue
+        x1, y1, x2, y2 = (int(round(v)) for v in b.box_xyxy)
+        is_target = snapshot.target is b
+        colour = (255, 255, 0) if is_target else (0, 0, 255) if b.cls == "ripe" else (0, 200, 0)
+        cv2.rectangle(image, (x1, y1), (x2, y2), colour, 2 if is_target else 1)
+        label = f"{b.cls}{'' if b.track_id is None else f' #{b.track_id}'}"
+        xyz = " ".join(f"{v * 1000:.0f}" for v in b.box.center)
+        cv2.putText(image, label, (x1, max(y1 - 4, 10)), cv2.FONT_HERSHEY_SIMPLEX, 0.4, colour)
+        cv2.putText(image, xyz, (x1, y2 + 12), cv2.FONT_HERSHEY_SIMPLEX, 0.35, colour)
+    total = snapshot.latency_s.get("total", 0.0)
+    status = f"{len(snapshot.berries)} berries  {1 / total if total else 0:.1f} FPS"
+    if snapshot.target_stale:
+        status += "  target LOST (last position)"
+    cv2.putText(image, status, (8, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255))
+    return image
+
+
+def _camera(source: list[str]) -> tuple[Any, np.ndarray | None]:
+    """The camera for ``--source`` and, for the simulator, its true extrinsic."""
+    kind = source[0]
+    if kind == "realsense":
+        from strawpick.runtime.camera_realsense import RealSenseCamera
+
+        return RealSenseCamera(), None
+    if kind == "recording":
+        if len(source) != 2:
+            raise SystemExit(
+                "strawpick perceive: --source recording needs the folder: recording DIR"
+            )
+        from strawpick.runtime.camera_recording import RecordingCamera
+
+        return RecordingCamera(source[1]), None
+    if kind == "sim":
+        from strawpick.sim_eval.camera import SimCamera
+        from strawpick.sim_eval.scenario import generate
+        from strawpick.sim_eval.world import World
+
+        scenario = source[1] if len(source) > 1 else "cluster"
+        seed = int(source[2]) if len(source) > 2 else 0
+        world = World(generate(scenario, seed))
+        camera = SimCamera(world, np.random.default_rng(seed))
+        return _SteppedCamera(camera, world), camera.camera_to_arm
+    raise SystemExit(f"strawpick perceive: unknown --source {kind!r} (realsense, recording, sim)")
+
+
+class _SteppedCamera:
+    """The simulator's camera, advancing the world one frame period (1/30 s) per grab."""
+
+    def __init__(self, camera: Any, world: Any, period: float = 1 / 30) -> None:
+        self.camera, self.world, self.period = camera, world, period
+        self.intrinsics = camera.intrinsics
+
+    def grab(self) -> Any:
+        self.world.run(self.period)
+        return self.camera.grab()
+
+    def close(self) -> None:
+        self.camera.close()
+
+
+def _loop(args: argparse.Namespace, camera: Any, sim_extrinsic: np.ndarray | None) -> Any:
+    from strawpick.runtime.bundle import load_bundle, perception_loop
+    from strawpick.runtime.calibration import load_extrinsic
+    from strawpick.runtime.descriptor import OnnxDescriptor
+    from strawpick.runtime.detector import OnnxDetector
+    from strawpick.runtime.perception import PerceptionConfig, PerceptionLoop
+
+    if args.bundle is not None:
+        return perception_loop(load_bundle(args.bundle), camera)
+    if args.model is None:
+        raise SystemExit("strawpick perceive: give --bundle DIR or --model M.onnx")
+    if args.calibration is not None:
+        extrinsic = load_extrinsic(args.calibration)
+    elif sim_extrinsic is not None:
+        extrinsic = sim_extrinsic
+    else:
+        raise SystemExit("strawpick perceive: --model needs --calibration C.yaml (camera -> arm)")
+    config = load_yaml(PerceptionConfig, args.config) if args.config else PerceptionConfig()
+    detector = OnnxDetector(args.model, config.detector)
+    descriptor = (
+        OnnxDescriptor(args.descriptor, config.descriptor_threads) if args.descriptor else None
+    )
+    return PerceptionLoop(camera, detector, extrinsic, config, descriptor, detector.class_names)
+
+
+def run(args: argparse.Namespace) -> int:
+    from strawpick.runtime.camera_recording import EndOfRecording, RecordingTap, SessionRecorder
+
+    camera, sim_extrinsic = _camera(args.source)
+    if args.record is not None:
+        camera = RecordingTap(camera, SessionRecorder(args.record, camera.intrinsics))
+    loop = _loop(args, camera, sim_extrinsic)
+    loop.set_target(args.target)
+    log = None
+    if args.out is not None:
+        (args.out / "frames").mkdir(parents=True, exist_ok=True)
+        log = (args.out / "snapshots.jsonl").open("w")
+    index = 0
+    try:
+        while not args.frames or index < args.frames:
+            try:
+                step = loop.step()
+            except EndOfRecording:
+                break
+            image = annotate(step.frame.color, step.snapshot)
+            if log is not None:
+                log.write(json.dumps(snapshot_record(index, step.snapshot)) + "\n")
+                cv2.imwrite(str(args.out / "frames" / f"{index:06d}.jpg"), image)
+            if args.show:
+                cv2.imshow("strawpick perceive", image)
+                if cv2.waitKey(1) & 0xFF in (27, ord("q")):
+                    break
+            index += 1
+    finally:
+        if log is not None:
+            log.close()
+        camera.close()
+    print(
+        f"{index} frames" + (f"; wrote {args.out}/snapshots.jsonl" if args.out else ""),
+        file=sys.stderr,
+    )
+    return 0
+
+
+PERCEIVE = Command(configure, run)

@@ -1,0 +1,115 @@
+"""The export and perceive commands end to end, and the fp16 / int8 versions."""
+
+import importlib.util
+import json
+import pathlib
+import sys
+
+import cv2
+import numpy as np
+import pytest
+
+from strawpick.cli import main
+from strawpick.export.pipeline import synthetic_images
+from strawpick.export.quantise import quantise_detector
+from strawpick.runtime.calibration import save_extrinsic
+from strawpick.runtime.camera_recording import SessionRecorder
+from strawpick.runtime.onnx_meta import read_meta
+
+GOLDEN = "/work/shared/darknet/golden/micro-yolov4/"
+_spec = importlib.util.spec_from_file_location(
+    "synthetic_scenes",
+    pathlib.Path(__file__).parents[1] / "runtime" / "synthetic_scenes.py",
+)
+scenes = sys.modules.setdefault("synthetic_scenes", importlib.util.module_from_spec(_spec))
+_spec.loader.exec_module(scenes)
+
+
+@pytest.fixture(scope="module")
+def detector_onnx(tmp_path_factory):
+    out = tmp_path_factory.mktemp("cli") / "det.onnx"
+    args = [
+        "export",
+        "onnx",
+        "detector",
+        "--cfg",
+        GOLDEN + "micro-yolov4.cfg",
+        "--weights",
+        GOLDEN + "micro-yolov4.weights",
+        "--out",
+        str(out),
+        "--model-version",
+        "5",
+    ]
+    assert main(args) == 0
+    return out
+
+
+def test_export_bundle_perceive(detector_onnx, tmp_path, capsys):
+    assert read_meta(detector_onnx).model_version == "5"
+    save_extrinsic(np.eye(4), tmp_path / "calib.yaml")
+    bundle = tmp_path / "bundle"
+    args = [
+        "export",
+        "bundle",
+        "--detector",
+        str(detector_onnx),
+        "--calibration",
+        str(tmp_path / "calib.yaml"),
+        "--out",
+        str(bundle),
+    ]
+    assert main(args) == 0
+    assert "verified" in capsys.readouterr().out
+    camera = scenes.SceneCamera(
+        [[scenes.Sphere((0.001 * t, 0.02, 0.4), 0.016, scenes.RED)] for t in range(3)]
+    )
+    with SessionRecorder(tmp_path / "rec", camera.intrinsics) as recorder:
+        for _ in range(3):
+            recorder.write(camera.grab())
+    out = tmp_path / "out"
+    args = [
+        "perceive",
+        "--source",
+        "recording",
+        str(tmp_path / "rec"),
+        "--bundle",
+        str(bundle),
+        "--out",
+        str(out),
+    ]
+    assert main(args) == 0
+    lines = [json.loads(line) for line in (out / "snapshots.jsonl").read_text().splitlines()]
+    assert [line["frame"] for line in lines] == [0, 1, 2]
+    assert {"detect", "track", "localise", "total"} <= set(lines[0]["latency_ms"])
+    assert cv2.imread(str(out / "frames" / "000002.jpg")).shape == (480, 640, 3)
+
+
+def test_failed_verification_fails_the_command(tmp_path, capsys):
+    args = [
+        "export",
+        "onnx",
+        "detector",
+        "--cfg",
+        GOLDEN + "micro-yolov4.cfg",
+        "--out",
+        str(tmp_path / "x.onnx"),
+        "--names",
+        str(tmp_path / "three.names"),
+    ]
+    (tmp_path / "three.names").write_text("a\nb\nc\n")
+    assert main(args) == 1
+    assert "FAILED" in capsys.readouterr().out and not (tmp_path / "x.onnx").exists()
+
+
+def test_fp16_and_int8_report_the_change(detector_onnx, tmp_path):
+    calib = tmp_path / "calib"
+    calib.mkdir()
+    for i, im in enumerate(synthetic_images(4, seed=9)):
+        cv2.imwrite(str(calib / f"{i}.png"), im[:, :, ::-1])
+    for precision in ("fp16", "int8"):
+        lines = []
+        out = tmp_path / f"det.{precision}.onnx"
+        meta = quantise_detector(detector_onnx, out, precision, calib, log=lines.append)
+        assert meta.precision == precision and read_meta(out).precision == precision
+        assert any("finds" in line and "of the fp32 boxes" in line for line in lines)
