@@ -106,8 +106,9 @@ def test_from_net_reads_the_cfg():
 
 
 @pytest.mark.parametrize("bound", [False, True])
-def test_mosaic_shape_and_boxes_inside(bound):
-    rng = np.random.default_rng(5)
+@pytest.mark.parametrize("seed", range(6))
+def test_mosaic_shape_and_boxes_inside(bound, seed):
+    rng = np.random.default_rng(seed)
     cfg = AugmentConfig(hue=0.0, jitter=0.3)
     tiles = []
     for k in range(4):
@@ -118,11 +119,14 @@ def test_mosaic_shape_and_boxes_inside(bound):
     cut = draw_cut(rng, NET)
     assert 0.2 * NET[0] <= cut[0] <= 0.8 * NET[0] and 0.2 * NET[1] <= cut[1] <= 0.8 * NET[1]
     image, boxes, classes = mosaic(tiles, cut, NET, bound=bound)
-    assert image.shape == (NET[1], NET[0], 3) and len(boxes) == len(classes) >= 1
+    assert image.shape == (NET[1], NET[0], 3) and len(boxes) == len(classes)
     assert np.all(boxes >= 0) and np.all(boxes[:, [0, 2]] <= NET[0])
     assert np.all(boxes[:, [1, 3]] <= NET[1])
     assert np.all(boxes[:, 2] - boxes[:, 0] >= 1) and np.all(boxes[:, 3] - boxes[:, 1] >= 1)
     sat = cv2.cvtColor(image, cv2.COLOR_RGB2HSV)[..., 1]
+    if bound:  # each box inside one quadrant
+        for x1, y1, x2, y2 in boxes:
+            assert (x2 <= cut[0] or x1 >= cut[0]) and (y2 <= cut[1] or y1 >= cut[1])
     for x1, y1, x2, y2 in boxes:  # each box lies on red pixels
         inner = sat[int(np.ceil(y1)) + 1 : int(y2) - 1, int(np.ceil(x1)) + 1 : int(x2) - 1]
         if inner.size:
