@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING
 from strawpick.cli import Command
 
 if TYPE_CHECKING:
+    from strawpick.datasets.check import CheckReport
     from strawpick.datasets.types import DetectionSet
 
 FORMAT_CHOICES = ("yolo", "labelme", "coco")
@@ -73,6 +74,7 @@ def _check_configure(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--fix", type=Path, metavar="OUT", help="write a repaired copy to new folder OUT"
     )
+    p.add_argument("--cfg", type=Path, help="also check the class count against this darknet cfg")
 
 
 def _check_run(args: argparse.Namespace) -> int:
@@ -81,7 +83,7 @@ def _check_run(args: argparse.Namespace) -> int:
     if args.fix is None:
         report = check_dataset(args.dataset, args.format, progress=True)
         print(report.format())
-        return 0 if report.ok else 1
+        return 0 if report.ok and _classes_match(args, report) else 1
     report, changes = fix_dataset(args.dataset, args.fix, args.format, progress=True)
     print(report.format())
     print(f"\n--fix: {len(changes)} changes written to {args.fix}:")
@@ -89,7 +91,25 @@ def _check_run(args: argparse.Namespace) -> int:
         print(f"  {change}")
     after = check_dataset(args.fix, report.fmt)
     print(after.format())
-    return 0 if after.ok else 1
+    return 0 if after.ok and _classes_match(args, after) else 1
+
+
+def _classes_match(args: argparse.Namespace, report: CheckReport) -> bool:
+    """With ``--cfg``: print an error and return False when the class counts differ."""
+    if args.cfg is None:
+        return True
+    from strawpick.models.cfg import load_cfg
+
+    counts = {y.classes for y in load_cfg(args.cfg).yolo_layers}
+    n = len(report.boxes_per_class)
+    if counts == {n}:
+        print(f"{args.cfg}: classes={n}, as in the dataset")
+        return True
+    print(
+        f"error: {args.cfg}:classes: the cfg's [yolo] layers have classes={sorted(counts)} but "
+        f"the dataset has {n} ({', '.join(report.boxes_per_class)})"
+    )
+    return False
 
 
 # --- split ----------------------------------------------------------------------------------

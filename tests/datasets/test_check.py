@@ -217,3 +217,17 @@ def test_malformed_files_are_reported_with_their_place(make_set):
         msg == "error: annotations.json:annotations[2] (id 3).bbox: bbox [1, 2, 'x'] is not "
         "[x, y, width, height]"
     )
+
+
+def test_cli_check_against_a_cfg(make_set, capsys):
+    from strawpick.models.zoo import cfg_path
+
+    ds = make_set("yolo")
+    tiny = str(cfg_path("yolov4-tiny-strawberry"))  # classes=2, as the fixture
+    assert cli.main(["data", "check", str(ds.root), "--cfg", tiny]) == 0
+    (ds.root / "obj.names").write_text("ripe\nunripe\nflower\n")
+    (ds.root / "obj.data").unlink()
+    assert cli.main(["data", "check", str(ds.root), "--cfg", tiny]) == 1
+    assert (
+        "have classes=[2] but the dataset has 3 (ripe, unripe, flower)" in capsys.readouterr().out
+    )
