@@ -14,6 +14,7 @@ Pure numpy; all randomness comes from the ``rng`` passed in.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -192,3 +193,23 @@ def _detect(
         features=feats.astype(np.float32),
         detection_gt_ids=idx + 1,
     )
+
+
+def write_swing_mot(
+    frames: list[SwingFrame], dst: str | Path, name: str, cfg: SwingConfig, frame_rate: float = 22
+) -> Path:
+    """Write a swing sequence as a MOTChallenge sequence (gt.txt with visibility, det.txt; no
+    images) -> the sequence folder."""
+    from strawpick.datasets.mot import MotWriter
+
+    with MotWriter(dst, name, frame_rate, cfg.width, cfg.height) as w:
+        for f in frames:
+            w.add_frame(
+                None,
+                gt_ids=f.gt_ids,
+                gt_boxes_xyxy=f.gt_boxes_xyxy,
+                gt_classes=f.gt_classes,
+                gt_visibility=f.gt_visibility,
+                detections=f.detections,
+            )
+    return w.seq_dir

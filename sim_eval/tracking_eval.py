@@ -6,18 +6,32 @@ with :func:`strawpick.geometry.iou_matrix_xyxy`: motmetrics 1.4's own ``iou_matr
 ``np.asfarray``, which NumPy 2 removed, so it is never called and NumPy is never patched.
 
 :func:`run_tracker` runs a :class:`~strawpick.runtime.tracking.Tracker` over per-frame
-detections and features and returns its hypotheses in the same form.
+detections and features and returns its hypotheses in the same form;
+:func:`evaluate_mot_sequences` does it all for folders of MOTChallenge sequences.
 """
 
 from __future__ import annotations
 
+import json
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
 
 import motmetrics as mm
 import numpy as np
 
-from strawpick.geometry import iou_matrix_xyxy
+from strawpick.config import check_range, save_yaml, spec, to_mapping
+from strawpick.datasets.mot import (
+    MotRows,
+    SeqInfo,
+    list_sequences,
+    read_frame,
+    read_mot_txt,
+    read_seqinfo,
+    write_mot_txt,
+)
+from strawpick.geometry import iou_matrix_xyxy, xyxy_to_tlwh
 from strawpick.runtime.tracking.tracker import Tracker, TrackerConfig
 from strawpick.types import Detections
 
@@ -115,3 +129,185 @@ def run_tracker(
         boxes = np.array([o.box_xyxy for o in outputs], dtype=np.float64).reshape(-1, 4)
         hyp.append(FrameBoxes(i, ids, boxes))
     return hyp
+
+
+# --- MOTChallenge sequences -----------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class TrackingEvalConfig:
+    """``strawpick eval tracker``: which detections feed the tracker and what counts as truth.
+
+    detections: ``det`` reads det/det.txt (boxes without a class, as in MOTChallenge's own
+    files, are taken as class ``det_class``);
+    ``gt-noisy`` makes detections from gt.txt with ``box_noise`` x height pixel jitter, a
+    ``p_miss`` chance per box of a missed detection and scores of 1. classes: MOT class
+    numbers evaluated (strawpick's: 1 ripe, 2 unripe; MOTChallenge: 1 pedestrian).
+    """
+
+    sequences: Path
+    out: Path = Path("runs/eval_tracker")
+    detections: str = "gt-noisy"
+    tracker: TrackerConfig = field(default_factory=TrackerConfig)
+    descriptor: Path | None = None
+    classes: tuple[int, ...] = spec((1,), lo=0)
+    min_visibility: float = spec(0.0, lo=0.0, hi=1.0)
+    iou_threshold: float = spec(0.5, lo=0.01, hi=1.0)
+    box_noise: float = spec(0.03, lo=0.0, hi=1.0)
+    p_miss: float = spec(0.05, lo=0.0, hi=1.0)
+    det_class: int = spec(0, lo=0, help="strawpick class index given to det.txt boxes")
+    seed: int = 0
+    plots: bool = True
+
+    def __post_init__(self) -> None:
+        check_range(self)
+        if self.detections not in ("gt-noisy", "det"):
+            raise ValueError(f"detections: expected 'gt-noisy' or 'det', got {self.detections!r}")
+
+
+def truth_frames(
+    gt: MotRows, length: int, classes: Sequence[int], min_vis: float
+) -> list[FrameBoxes]:
+    """The ground truth that counts: considered rows of ``classes`` at ``min_vis`` or more."""
+    keep = gt.select((gt.conf != 0) & np.isin(gt.classes, classes) & (gt.visibility >= min_vis))
+    return [
+        FrameBoxes(f, keep.at_frame(f).ids, keep.at_frame(f).boxes_xyxy)
+        for f in range(1, length + 1)
+    ]
+
+
+def sequence_detections(
+    seq_dir: Path, info: SeqInfo, cfg: TrackingEvalConfig, rng: np.random.Generator
+) -> list[Detections]:
+    """Per frame, the detections the tracker gets (see :class:`TrackingEvalConfig`)."""
+    out = []
+    if cfg.detections == "det":
+        det = read_mot_txt(seq_dir / "det" / "det.txt")
+        for f in range(1, info.length + 1):
+            rows = det.at_frame(f)
+            # strawpick's det.txt carries class + 1 in column 8; MOTChallenge's has -1 there
+            cls = np.where(rows.classes > 0, rows.classes - 1, cfg.det_class).astype(np.int64)
+            out.append(
+                Detections(rows.boxes_xyxy.astype(np.float32), rows.conf.astype(np.float32), cls)
+            )
+        return out
+    gt = read_mot_txt(seq_dir / "gt" / "gt.txt")
+    gt = gt.select((gt.conf != 0) & (gt.classes >= 1))
+    for f in range(1, info.length + 1):
+        rows = gt.at_frame(f)
+        rows = rows.select(rng.random(len(rows)) >= cfg.p_miss)
+        boxes = rows.boxes_xyxy
+        boxes = boxes + rng.normal(size=boxes.shape) * cfg.box_noise * rows.boxes_tlwh[:, 3:4]
+        out.append(
+            Detections(
+                boxes.astype(np.float32),
+                np.ones(len(rows), np.float32),
+                (rows.classes - 1).astype(np.int64),
+            )
+        )
+    return out
+
+
+def sequence_features(
+    seq_dir: Path, info: SeqInfo, detections: Sequence[Detections], descriptor: Path | None
+) -> list[np.ndarray]:
+    """Per frame (N, D) appearance features: the ONNX descriptor on the frame's crops, or, with
+    no descriptor, zeros (no appearance: association by the Kalman gate, IoU and recovery)."""
+    if descriptor is None:
+        return [np.zeros((len(d), 1), np.float32) for d in detections]
+    from strawpick.runtime.descriptor import OnnxDescriptor
+
+    model = OnnxDescriptor(descriptor)
+    return [
+        model.features(read_frame(seq_dir, info, f), d.boxes_xyxy)
+        for f, d in enumerate(detections, start=1)
+    ]
+
+
+def evaluate_mot_sequences(cfg: TrackingEvalConfig) -> dict[str, Any]:
+    """Track every sequence under ``cfg.sequences`` and score it; writes under ``cfg.out``:
+    ``summary.json`` (per sequence and OVERALL), ``<seq>.txt`` (tracks, MOTChallenge result
+    format), ``config.yaml`` and, with ``plots``, ``metrics.png`` and ``<seq>_tracks.png``."""
+    out = Path(cfg.out)
+    out.mkdir(parents=True, exist_ok=True)
+    save_yaml(cfg, out / "config.yaml")
+    accs: dict[str, mm.MOTAccumulator] = {}
+    tracks: dict[str, list[FrameBoxes]] = {}
+    rng = np.random.default_rng(cfg.seed)
+    for seq_dir in list_sequences(cfg.sequences):
+        info = read_seqinfo(seq_dir)
+        detections = sequence_detections(seq_dir, info, cfg, rng)
+        features = sequence_features(seq_dir, info, detections, cfg.descriptor)
+        hyp = run_tracker(zip(detections, features, strict=True), cfg.tracker)
+        truth = truth_frames(
+            read_mot_txt(seq_dir / "gt" / "gt.txt"), info.length, cfg.classes, cfg.min_visibility
+        )
+        accs[info.name] = accumulate(truth, hyp, cfg.iou_threshold)
+        tracks[info.name] = hyp
+        write_mot_txt(out / f"{info.name}.txt", _hyp_rows(hyp), "res")
+    summary = summarize(accs)
+    result = {"config": to_mapping(cfg), "sequences": summary}
+    (out / "summary.json").write_text(json.dumps(result, indent=2))
+    if cfg.plots:
+        plot_summary(summary, out / "metrics.png")
+        for name, hyp in tracks.items():
+            plot_tracks(hyp, out / f"{name}_tracks.png", name)
+    return result
+
+
+def _hyp_rows(hyp: Sequence[FrameBoxes]) -> MotRows:
+    frames = np.concatenate([np.full(len(h.ids), h.frame) for h in hyp] or [np.zeros(0)])
+    ids = np.concatenate([h.ids for h in hyp] or [np.zeros(0)])
+    boxes = np.concatenate([h.boxes_xyxy for h in hyp] or [np.zeros((0, 4))])
+    n = len(frames)
+    return MotRows(
+        frames.astype(np.int64),
+        ids.astype(np.int64),
+        xyxy_to_tlwh(boxes.reshape(-1, 4)),
+        np.ones(n),
+        np.full(n, -1, np.int64),
+        np.full(n, -1.0),
+    )
+
+
+def plot_summary(summary: Mapping[str, Mapping[str, float]], path: Path) -> Path:
+    """Bars of MOTA and IDF1, and ID switches, per sequence (PNG)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = [n for n in summary if n != "OVERALL"] + ["OVERALL"]
+    x = np.arange(len(names))
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(max(6, 1.2 * len(names) + 3), 3.5))
+    ax1.bar(x - 0.2, [summary[n]["MOTA"] for n in names], 0.4, label="MOTA")
+    ax1.bar(x + 0.2, [summary[n]["IDF1"] for n in names], 0.4, label="IDF1")
+    ax1.set_ylim(min(0.0, *[summary[n]["MOTA"] for n in names]), 1.0)
+    ax1.legend()
+    ax2.bar(x, [summary[n]["ID_switches"] for n in names], color="tab:red")
+    ax2.set_title("ID switches")
+    for ax in (ax1, ax2):
+        ax.set_xticks(x, names, rotation=30, ha="right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def plot_tracks(hyp: Sequence[FrameBoxes], path: Path, title: str) -> Path:
+    """Each track id's frames as a horizontal line (gaps are frames it was not reported)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 3.5))
+    for h in hyp:
+        ax.scatter(np.full(len(h.ids), h.frame), h.ids, s=2, c=h.ids % 10, cmap="tab10")
+    ax.set_xlabel("frame")
+    ax.set_ylabel("track id")
+    ax.set_title(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path

@@ -1,0 +1,110 @@
+"""Tracking metrics through motmetrics (no np.asfarray), and ``eval tracker`` end to end."""
+
+import json
+
+import motmetrics as mm
+import numpy as np
+import pytest
+
+from strawpick import cli
+from strawpick.runtime.tracking.tracker import TrackerConfig
+from strawpick.sim_eval.swing import SwingConfig, generate_swing_sequence, write_swing_mot
+from strawpick.sim_eval.tracking_eval import (
+    FrameBoxes,
+    TrackingEvalConfig,
+    accumulate,
+    evaluate_mot_sequences,
+    iou_distances,
+    summarize,
+)
+
+
+def test_iou_distances_equal_motmetrics_own(monkeypatch):
+    rng = np.random.default_rng(0)
+    a = rng.uniform(0, 50, (6, 2))
+    a = np.concatenate([a, a + rng.uniform(5, 30, (6, 2))], axis=1)
+    b = a[::-1] + rng.normal(0, 3, a.shape)
+    # motmetrics' iou_matrix takes tlwh and calls np.asfarray (gone in NumPy 2): shim it here only
+    monkeypatch.setattr(np, "asfarray", lambda x: np.asarray(x, dtype=float), raising=False)
+    ref = mm.distances.iou_matrix(
+        np.c_[a[:, :2], a[:, 2:] - a[:, :2]], np.c_[b[:, :2], b[:, 2:] - b[:, :2]], max_iou=0.5
+    )
+    np.testing.assert_allclose(iou_distances(a, b, 0.5), ref, equal_nan=True)
+
+
+def frames_of(ids_per_frame):
+    box = {1: [0, 0, 10, 10], 2: [50, 0, 60, 10]}
+    return [
+        FrameBoxes(f, np.array(ids), np.array([box[i] for i in ids], float).reshape(-1, 4))
+        for f, ids in enumerate(ids_per_frame, start=1)
+    ]
+
+
+def test_perfect_and_switched_hypotheses():
+    gt = frames_of([[1, 2]] * 10)
+    perfect = summarize({"s": accumulate(gt, gt)})["OVERALL"]
+    assert perfect["MOTA"] == 1.0 and perfect["IDF1"] == 1.0 and perfect["ID_switches"] == 0
+    # hypothesis ids swap boxes after frame 5: 2 switches, IDF1 = 10 / 20
+    hyp = [
+        FrameBoxes(f.frame, f.ids if f.frame <= 5 else f.ids[::-1] + 10, f.boxes_xyxy) for f in gt
+    ]
+    s = summarize({"s": accumulate(gt, hyp)})["OVERALL"]
+    assert s["ID_switches"] == 2 and s["IDF1"] == pytest.approx(0.5)
+    assert s["MOTA"] == pytest.approx(1 - 2 / 20)
+
+
+@pytest.fixture(scope="module")
+def sequences(tmp_path_factory):
+    root = tmp_path_factory.mktemp("mot")
+    cfg = SwingConfig(n_berries=6, n_frames=200)
+    for seed in (3, 4):
+        frames = generate_swing_sequence(cfg, np.random.default_rng(seed))
+        write_swing_mot(frames, root, f"swing-{seed}", cfg)
+    return root
+
+
+def test_eval_gt_noisy_and_det(sequences, tmp_path):
+    for source in ("gt-noisy", "det"):
+        out = tmp_path / source
+        result = evaluate_mot_sequences(
+            TrackingEvalConfig(sequences=sequences, out=out, detections=source)
+        )
+        seqs = result["sequences"]
+        assert set(seqs) == {"swing-3", "swing-4", "OVERALL"}
+        assert 0.5 < seqs["OVERALL"]["MOTA"] <= 1.0
+        assert json.loads((out / "summary.json").read_text())["sequences"] == seqs
+        assert (out / "metrics.png").stat().st_size > 0
+        assert (out / "swing-3_tracks.png").exists() and (out / "swing-3.txt").exists()
+
+
+def test_no_noise_no_misses_tracks_perfectly_after_confirmation(sequences, tmp_path):
+    cfg = TrackingEvalConfig(
+        sequences=sequences,
+        out=tmp_path,
+        box_noise=0.0,
+        p_miss=0.0,
+        plots=False,
+        tracker=TrackerConfig(n_init=1, min_confidence=0.0, classes=(0, 1)),
+        classes=(1, 2),
+    )
+    overall = evaluate_mot_sequences(cfg)["sequences"]["OVERALL"]
+    assert overall["MOTA"] > 0.97 and overall["IDF1"] > 0.95
+
+
+def test_cli_prints_the_table(sequences, tmp_path, capsys):
+    code = cli.main(
+        [
+            "eval",
+            "tracker",
+            "--sequences",
+            str(sequences),
+            "--out",
+            str(tmp_path),
+            "--no-plots",
+            "--deep-sort-defaults",
+        ]
+    )
+    assert code == 0
+    out = capsys.readouterr().out
+    assert "OVERALL" in out and "swing-4" in out
+    assert cli.main(["eval", "tracker", "--sequences", str(tmp_path / "none")]) == 2
