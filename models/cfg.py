@@ -17,28 +17,44 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TypeVar
 
-T = TypeVar("T")
+from strawpick.models.blocks import (
+    ACTIVATIONS,
+    IOU_LOSSES,
+    NMS_KINDS,
+    POLICIES,
+    SECTION_ALIASES,
+    Block,
+    ConvolutionalBlock,
+    DarknetCfg,
+    MaxpoolBlock,
+    NetOptions,
+    RouteBlock,
+    ShortcutBlock,
+    UpsampleBlock,
+    YoloBlock,
+)
 
-ACTIVATIONS = ("linear", "leaky", "mish", "logistic")
-IOU_LOSSES = ("mse", "iou", "giou", "diou", "ciou")
-NMS_KINDS = ("default", "greedynms", "diounms")
-POLICIES = ("constant", "steps")
-SECTION_ALIASES = {
-    "net": "net",
-    "network": "net",
-    "convolutional": "convolutional",
-    "conv": "convolutional",
-    "maxpool": "maxpool",
-    "max": "maxpool",
-    "route": "route",
-    "shortcut": "shortcut",
-    "upsample": "upsample",
-    "yolo": "yolo",
-}
+__all__ = [
+    "Block",
+    "CfgError",
+    "ConvolutionalBlock",
+    "DarknetCfg",
+    "MaxpoolBlock",
+    "NetOptions",
+    "RouteBlock",
+    "ShortcutBlock",
+    "UpsampleBlock",
+    "YoloBlock",
+    "load_cfg",
+    "parse_cfg",
+    "read_sections",
+]
+
+T = TypeVar("T")
 
 
 class CfgError(ValueError):
@@ -154,134 +170,6 @@ def _float_list(value: str) -> tuple[float, ...]:
 
 _int_list.__name__ = "comma-separated integers"
 _float_list.__name__ = "comma-separated numbers"
-
-
-# --- typed blocks ---------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class NetOptions:
-    """The ``[net]`` section: input size and the training settings darknet reads from it."""
-
-    line: int
-    width: int
-    height: int
-    channels: int
-    batch: int = 1
-    subdivisions: int = 1
-    learning_rate: float = 0.001
-    momentum: float = 0.9
-    decay: float = 0.0001
-    burn_in: int = 0
-    power: float = 4.0
-    max_batches: int = 0
-    policy: str = "constant"
-    steps: tuple[int, ...] = ()
-    scales: tuple[float, ...] = ()
-    angle: float = 0.0
-    saturation: float = 1.0
-    exposure: float = 1.0
-    hue: float = 0.0
-    flip: int = 1
-    mosaic: int = 0
-    letter_box: int = 0
-    ema_alpha: float = 0.0
-
-
-@dataclass(frozen=True)
-class ConvolutionalBlock:
-    index: int
-    line: int
-    filters: int = 1
-    size: int = 1
-    stride: int = 1
-    pad: int = 0
-    padding: int = 0
-    groups: int = 1
-    batch_normalize: int = 0
-    activation: str = "logistic"
-
-    @property
-    def padding_px(self) -> int:
-        """Pixels of zero padding on each side (``pad=1`` means ``size // 2``)."""
-        return self.size // 2 if self.pad else self.padding
-
-
-@dataclass(frozen=True)
-class MaxpoolBlock:
-    index: int
-    line: int
-    size: int
-    stride: int
-    padding: int  # total padding, darknet default size - 1, split floor left / ceil right
-
-
-@dataclass(frozen=True)
-class RouteBlock:
-    index: int
-    line: int
-    layers: tuple[int, ...]  # absolute layer indices
-    groups: int = 1
-    group_id: int = 0
-
-
-@dataclass(frozen=True)
-class ShortcutBlock:
-    index: int
-    line: int
-    from_: tuple[int, ...]  # absolute layer indices added to the previous layer's output
-    activation: str = "linear"
-
-
-@dataclass(frozen=True)
-class UpsampleBlock:
-    index: int
-    line: int
-    stride: int = 2
-
-
-@dataclass(frozen=True)
-class YoloBlock:
-    index: int
-    line: int
-    mask: tuple[int, ...]
-    anchors: tuple[tuple[float, float], ...]  # all anchors, (w, h) pixels at network size
-    classes: int = 20
-    num: int = 1
-    jitter: float = 0.2
-    ignore_thresh: float = 0.5
-    truth_thresh: float = 1.0
-    iou_thresh: float = 1.0
-    scale_x_y: float = 1.0
-    iou_normalizer: float = 0.75
-    obj_normalizer: float = 1.0
-    cls_normalizer: float = 1.0
-    iou_loss: str = "mse"
-    max_delta: float = math.inf
-    label_smooth_eps: float = 0.0
-    objectness_smooth: int = 0
-    new_coords: int = 0
-    nms_kind: str = "default"
-    beta_nms: float = 0.6
-    random: float = 0.0
-    resize: float = 1.0
-
-
-Block = ConvolutionalBlock | MaxpoolBlock | RouteBlock | ShortcutBlock | UpsampleBlock | YoloBlock
-
-
-@dataclass(frozen=True)
-class DarknetCfg:
-    """A parsed cfg: its source, its text, the ``[net]`` options and the layers in order."""
-
-    source: str
-    text: str
-    net: NetOptions
-    layers: tuple[Block, ...] = field(repr=False)
-
-    @property
-    def yolo_layers(self) -> tuple[YoloBlock, ...]:
-        return tuple(b for b in self.layers if isinstance(b, YoloBlock))
 
 
 # --- section parsers ------------------------------------------------------------------------
