@@ -2,10 +2,10 @@
 
 Names the rest of the package relies on (see :mod:`strawpick.sim_eval.world`):
 ``berry{i}`` (free body, origin at the calyx), ``berry{i}_fruit``, ``ped{i}_{k}`` (peduncle
-segments, ball joints), ``cut{i}`` (the weld that holds berry i on its peduncle; the cutter
-switches it off), ``truss{j}``, ``row`` (mocap body carrying the table and plants, moved to
-shake the platform), joints ``theta1 theta2 z``, fingers ``finger{k}``, site ``tip``, camera
-``d435``, light ``led``.
+segments, ball joints), ``cut{i}`` (the connect constraint that holds berry i on its
+peduncle; the cutter switches it off), ``truss{j}``, ``row`` (mocap body carrying the table and
+plants, moved to shake the platform), joints ``theta1 theta2 z``, fingers ``finger{k}``, site
+``tip``, camera ``d435``, lights ``led`` and ``tunnel``.
 
 Collision groups (contype / conaffinity): berries 2/2 (berry-berry, berry-gripper, berry-floor),
 peduncles and trusses 4/0 (gripper only), gripper 8/6, floor 1/2; leaves, table and arm links do
@@ -136,7 +136,8 @@ def _berries(scn: Scenario) -> list[str]:
             f'{b.width * 0.4:.5g} 0.002" rgba="0.2 0.45 0.12 1" mass="0.0003" {VISUAL}/>'
         )
         out.append(
-            f'<body name="berry{b.id}" pos="{_f(b.top)}"><freejoint name="berry{b.id}"/>'
+            f'<body name="berry{b.id}" pos="{_f(b.top)}">'
+            f'<joint name="berry{b.id}" type="free" damping="2e-5"/>'
             f'<geom name="berry{b.id}_fruit" type="mesh" mesh="berry{b.id}" '
             f'material="berry{b.id}" mass="{b.mass:.6g}" friction="0.6 0.01 0.001" {BERRY}/>'
             f"{calyx}</body>"
@@ -282,9 +283,11 @@ def build_xml(
     split = arm.index("__ACTUATORS__")
     amb = scn.light.ambient
     intr = cam.intrinsics
+    # a connect (3 rows) at the calyx, not a weld (6 rows): half the solver cost, and the berry
+    # may turn about its calyx, which real berries do
     weld = [
-        f'<weld name="cut{b.id}" body1="ped{b.id}_{peduncle_segments(b, phys) - 1}" '
-        f'body2="berry{b.id}" solref="0.008 1"/>'
+        f'<connect name="cut{b.id}" body1="berry{b.id}" '
+        f'body2="ped{b.id}_{peduncle_segments(b, phys) - 1}" anchor="0 0 0" solref="0.008 1"/>'
         for b in scn.berries
     ]
     parts = [

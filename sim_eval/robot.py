@@ -11,6 +11,7 @@ every peduncle that crosses the cutter plane inside the ring.
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -56,6 +57,7 @@ class SimArm:
         self._vcmd = np.zeros(3)
         self._vmax = self.cfg.speed.copy()
         self._amax = np.array(self.cfg.max_accel, dtype=np.float64)
+        self._lo, self._hi = self.cfg.lower.tolist(), self.cfg.upper.tolist()
         world.hooks.append(self._control)
 
     def joints(self) -> JointState:
@@ -101,27 +103,58 @@ class SimArm:
         self._vcmd = np.zeros(3)
 
     def _control(self, world: World) -> None:
-        dt = world.timestep
-        if self._goal is not None:
-            err = self._goal - self._ref
-            v_des = np.sign(err) * np.minimum(self._vmax, np.sqrt(2 * self._amax * np.abs(err)))
-        else:
-            v_des = self._vcmd
-        self._vref += np.clip(v_des - self._vref, -self._amax * dt, self._amax * dt)
-        new_ref = self._ref + self._vref * dt
-        if self._goal is not None:
-            # arrived (or would overshoot): land on the goal and stop that axis
-            done = (np.sign(self._goal - new_ref) != np.sign(self._goal - self._ref)) | (
-                np.abs(self._goal - new_ref) < 1e-9
+        if not self._vref.any() and (
+            (self._goal is None and not self._vcmd.any())
+            or (self._goal is not None and np.array_equal(self._ref, self._goal))
+        ):
+            return  # at rest on the reference: the servo holds the last command
+        dt, lo, hi = world.timestep, self._lo, self._hi
+        ref, vref = self._ref.tolist(), self._vref.tolist()
+        goal = None if self._goal is None else self._goal.tolist()
+        vcmd, vmax, amax = self._vcmd.tolist(), self._vmax.tolist(), self._amax.tolist()
+        for i in range(3):  # plain floats: three axes are cheaper than numpy calls per step
+            ref[i], vref[i] = _axis_step(
+                ref[i],
+                vref[i],
+                None if goal is None else goal[i],
+                vcmd[i],
+                vmax[i],
+                amax[i],
+                dt,
+                lo[i],
+                hi[i],
             )
-            done &= np.abs(self._vref) <= self._amax * dt * 2 + 1e-12
-            new_ref = np.where(done, self._goal, new_ref)
-            self._vref = np.where(done, 0.0, self._vref)
-        lo, hi = self.cfg.lower, self.cfg.upper
-        at_limit = (new_ref <= lo) | (new_ref >= hi)
-        self._vref = np.where(at_limit, 0.0, self._vref)
-        self._ref = np.clip(new_ref, lo, hi)
+        self._ref[:] = ref
+        self._vref[:] = vref
         world.data.ctrl[world.arm_act] = self._ref + self._feed_forward * self._vref
+
+
+def _axis_step(
+    ref: float,
+    vref: float,
+    goal: float | None,
+    vcmd: float,
+    vmax: float,
+    amax: float,
+    dt: float,
+    lo: float,
+    hi: float,
+) -> tuple[float, float]:
+    """One control step of one axis' reference: toward ``goal`` on a trapezoidal profile
+    (re-planned every step), or toward the held velocity ``vcmd``; acceleration-limited."""
+    if goal is not None:
+        err = goal - ref
+        v_des = math.copysign(min(vmax, math.sqrt(2.0 * amax * abs(err))), err)
+    else:
+        v_des = vcmd
+    vref += min(max(v_des - vref, -amax * dt), amax * dt)
+    new = ref + vref * dt
+    slow = abs(vref) <= 2 * amax * dt + 1e-12
+    if goal is not None and slow and ((goal - new) * (goal - ref) <= 0 or abs(goal - new) < 1e-9):
+        new, vref = goal, 0.0  # arrived (or would overshoot): land on the goal and stop
+    if new <= lo or new >= hi:
+        return min(max(new, lo), hi), 0.0
+    return new, vref
 
 
 class SimGripper:
@@ -162,6 +195,8 @@ class SimGripper:
         return abs(self._cmd - self._target) > 1e-9 or abs(actual - self._target) > 0.05
 
     def _control(self, world: World) -> None:
+        if self._cmd == self._target and self._closing_from is None:
+            return
         step = self._rate * world.timestep
         self._cmd += float(np.clip(self._target - self._cmd, -step, step))
         world.data.ctrl[world.finger_act] = self._cmd

@@ -60,6 +60,8 @@ class World:
         self.model = mujoco.MjModel.from_xml_string(self.xml)
         self.data = mujoco.MjData(self.model)
         self.hooks: list[Hook] = []
+        dist = scenario.disturbances
+        self._disturbed = bool(dist.wind) or dist.shake_amplitude > 0
         m = self.model
         self.berry_ids = tuple(b.id for b in scenario.berries)
         self._body = {b: m.body(f"berry{b}").id for b in self.berry_ids}
@@ -119,7 +121,8 @@ class World:
         for _ in range(n):
             for hook in self.hooks:
                 hook(self)
-            self._disturb()
+            if self._disturbed:
+                self._disturb()
             mujoco.mj_step(self.model, self.data)
 
     def run(self, seconds: float) -> None:
@@ -127,7 +130,8 @@ class World:
 
     def _disturb(self) -> None:
         dist, d, t = self.scenario.disturbances, self.data, self.time
-        d.xfrc_applied[:] = 0.0
+        for _, berry, _, _ in dist.wind:
+            d.xfrc_applied[self._body[berry], :3] = 0.0
         for start, berry, force, duration in dist.wind:
             if start <= t < start + duration:
                 d.xfrc_applied[self._body[berry], :3] += force

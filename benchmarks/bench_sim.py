@@ -1,0 +1,97 @@
+"""Simulator speed: real-time factors of a 10-berry scene, physics only and with RGB-D at 15 Hz.
+
+    python benchmarks/bench_sim.py [--seconds 5] [--seed 0]
+
+Prints the real-time factor (simulated seconds per wall second) of
+
+* bare MuJoCo stepping (``mj_step`` in a loop: the baseline, same process),
+* the World with the simulated arm and gripper controllers running (goal: >= 20x),
+* the same plus a D435 frame (colour + depth with noise) grabbed at 15 Hz (goal: >= 1x),
+
+and the ratio of each to the baseline. The arm moves back and forth under the cluster so that
+the servo and contact paths are exercised.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+
+from strawpick.runtime.control.kinematics import inverse  # noqa: E402
+from strawpick.sim_eval.camera import SimCamera  # noqa: E402
+from strawpick.sim_eval.robot import SimArm, SimClock, SimGripper  # noqa: E402
+from strawpick.sim_eval.scenario import ScenarioConfig, generate  # noqa: E402
+from strawpick.sim_eval.world import World  # noqa: E402
+
+
+def ten_berry_world(seed: int) -> World:
+    cfg = ScenarioConfig(layer_counts=(1, 2, 1), n_background=5)
+    scn = generate("cluster", seed, cfg)
+    return World(scn)
+
+
+def bare(world: World, seconds: float) -> float:
+    m, d = world.model, mujoco.MjData(world.model)
+    d.qpos[:] = world.data.qpos
+    n = int(seconds / m.opt.timestep)
+    t0 = time.perf_counter()
+    for _ in range(n):
+        mujoco.mj_step(m, d)
+    return n * m.opt.timestep / (time.perf_counter() - t0)
+
+
+def loop(world: World, seconds: float, fps: float | None) -> float:
+    arm, clock = SimArm(world), SimClock(world)
+    SimGripper(world)
+    camera = SimCamera(world) if fps else None
+    c = world.berry_box(world.scenario.target).center
+    points = [c + [0.04, 0.0, -0.06], c + [-0.04, 0.0, -0.06]]
+    period = 1.0 / fps if fps else 0.05
+    t_start = world.time
+    t0 = time.perf_counter()
+    k = 0
+    while world.time - t_start < seconds:
+        if not arm.is_moving():
+            arm.move_joints(inverse(arm.cfg, points[k % 2], near=arm.joints().q), 0.5)
+            k += 1
+        clock.sleep(period)
+        if camera is not None:
+            camera.grab()
+    elapsed = time.perf_counter() - t0
+    if camera is not None:
+        camera.close()
+    return (world.time - t_start) / elapsed
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--seconds", type=float, default=5.0, help="simulated seconds per run")
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    world = ten_berry_world(args.seed)
+    print(
+        f"scene: {len(world.berry_ids)} berries, nv={world.model.nv}, "
+        f"timestep={world.timestep * 1000:.0f} ms"
+    )
+    base = bare(world, args.seconds)
+    physics = loop(world, args.seconds, None)
+    rgbd = loop(ten_berry_world(args.seed), min(args.seconds, 3.0), 15.0)
+    print(f"{'run':<28}{'real-time factor':>18}{'vs bare mj_step':>18}")
+    for name, rtf, goal in (
+        ("bare mj_step (baseline)", base, None),
+        ("world + arm + gripper", physics, 20.0),
+        ("... + RGB-D at 15 Hz", rgbd, 1.0),
+    ):
+        mark = "" if goal is None else ("  goal met" if rtf >= goal else f"  below goal {goal:g}x")
+        print(f"{name:<28}{rtf:>17.1f}x{rtf / base:>17.2f}x{mark}")
+    print(f"(CPU threads: {os.cpu_count()}, load average: {np.round(os.getloadavg(), 2).tolist()})")
+
+
+if __name__ == "__main__":
+    main()
