@@ -243,4 +243,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    # run through the imported module, so that `python -m strawpick.cli` (and torchrun -m) sees
+    # the same Command class the subcommand modules import
+    from strawpick.cli import main as _main
+
+    raise SystemExit(_main())

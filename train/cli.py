@@ -8,6 +8,7 @@ Training under ``torchrun`` (several processes, DDP) is the same command:
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -81,8 +82,9 @@ def _train_run(args: argparse.Namespace) -> int:
     except _EXPECTED as exc:
         print(f"strawpick train detector: {exc}", file=sys.stderr)
         return 1
-    metrics = ", ".join(f"{k} {v:.4f}" for k, v in result.metrics.items())
-    print(f"trained {result.steps} steps into {result.out}: {metrics}")
+    if os.environ.get("RANK", "0") == "0":  # under torchrun only the main process reports
+        metrics = ", ".join(f"{k} {v:.4f}" for k, v in result.metrics.items())
+        print(f"trained {result.steps} steps into {result.out}: {metrics}")
     return 0
 
 
