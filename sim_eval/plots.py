@@ -98,8 +98,8 @@ def plot_obstacles(report: Mapping[str, Any], path: str | Path) -> Path:
             if not xs:
                 continue
             rates = [cells[str(x)]["rate"] or 0.0 for x in xs]
-            lo = [r - cells[str(x)]["ci95"][0] for r, x in zip(rates, xs, strict=True)]
-            hi = [cells[str(x)]["ci95"][1] - r for r, x in zip(rates, xs, strict=True)]
+            lo = [max(0.0, r - cells[str(x)]["ci95"][0]) for r, x in zip(rates, xs, strict=True)]
+            hi = [max(0.0, cells[str(x)]["ci95"][1] - r) for r, x in zip(rates, xs, strict=True)]
             shift = (i - 1.5) * 0.06
             ax.errorbar(
                 np.array(xs) + shift, rates, yerr=[lo, hi], marker="o", capsize=3, label=method

@@ -18,7 +18,7 @@ from strawpick.runtime.picking_config import METHODS  # noqa: E402
 from strawpick.sim_eval.report import ROWS, validate_report  # noqa: E402
 from strawpick.sim_eval.suites import load_suite  # noqa: E402
 
-FLOOR = {"hybrid": 0.0}  # set from measurement, see the module docstring
+FLOOR = {"hybrid": 0.66}  # measured 6/6 (docs/evaluation.md); two lost picks fail CI
 
 
 @pytest.mark.slow
