@@ -20,6 +20,7 @@ planner:
   k_central: 1.0          # Eq. 5: drag capped at k r_gri
   k_top: 2.0
   zigzag_segments: 4      # look_once only
+  obstacle_extent: null   # null: the method decides (true for hybrid_plus); see docs/planner.md
 control:
   p0_threshold: 0.010
   p1_threshold: 0.005

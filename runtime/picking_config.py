@@ -8,7 +8,7 @@ or a value outside a field's range (a length given in mm, say) is an error namin
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Literal
 
@@ -38,6 +38,12 @@ class PlannerConfig:
 
     Layer radii are multiples of r_gri: bottom and central 2 r_gri, top 3 r_gri. ``k_central``
     and ``k_top`` cap the drag magnitude at k r_gri (Eq. 5).
+
+    obstacle_extent: False is the paper read literally, obstacles as their centroids (the risk
+    test and Eq. 5's risk circles of radius r_risk around each obstacle's centre). True adds
+    each obstacle's horizontal radius (half its box length): the risk circle then keeps the
+    ring r_risk - r_gri = delta clear of the obstacle's *surface*, and an obstacle whose body
+    reaches into a layer's cylinder belongs to it. None lets the method choose.
     """
 
     delta: float = spec(0.008, unit="m", lo=0.0, hi=0.05, help="risk circle tolerance")
@@ -53,6 +59,8 @@ class PlannerConfig:
     k_central: float = spec(1.0, lo=0.0, hi=5.0, help="drag cap / r_gri, central layer")
     k_top: float = spec(2.0, lo=0.0, hi=5.0, help="drag cap / r_gri, top layer")
     zigzag_segments: int = spec(4, lo=1, hi=20, help="look_once: linear moves per zig-zag push")
+    # None: the method decides (False for the paper's methods, True for hybrid_plus)
+    obstacle_extent: bool | None = None
 
     def __post_init__(self) -> None:
         check_range(self)
@@ -116,6 +124,15 @@ class PickingConfig:
             raise ConfigError(f"PickingConfig.method = {self.method!r} is not one of {METHODS}")
         if self.selection not in ("fewest_obstacles", "lowest"):
             raise ConfigError(f"PickingConfig.selection = {self.selection!r} is not known")
+
+
+def planner_for(cfg: PickingConfig) -> PlannerConfig:
+    """The planner config with ``obstacle_extent`` resolved for ``cfg.method``: unless set,
+    hybrid_plus plans with the obstacles' extents (its answer to Table 2's failure 8, drags too
+    short to clear a whole berry), the other methods with centroids as the paper does."""
+    if cfg.planner.obstacle_extent is not None:
+        return cfg.planner
+    return replace(cfg.planner, obstacle_extent=cfg.method == "hybrid_plus")
 
 
 def load_picking_config(path: str | Path) -> PickingConfig:

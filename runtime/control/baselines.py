@@ -30,7 +30,7 @@ class Direct(Policy):
 
     def stage1(self, ctx: PickContext) -> None:
         self.view = ctx.eyes.look()
-        p1l = low_point(self.view.target, ctx.cfg.planner)
+        p1l = low_point(self.view.target, ctx.planner)
         ctx.record_plan(Stage1Plan("direct", None, p1l, None))
         self.pre_approach(ctx, p1l)
         ctx.sensed(ctx.motion.move_to(ctx.clip_z(p1l), "P1l"))
@@ -58,7 +58,7 @@ class LookOnce(Policy):
     def stage1(self, ctx: PickContext) -> None:
         view = ctx.eyes.look()
         self.xy = view.target.center[:2].copy()
-        self.plan = plan_look_once(view.target, view.obstacles, ctx.cfg.gripper, ctx.cfg.planner)
+        self.plan = plan_look_once(view.target, view.obstacles, ctx.cfg.gripper, ctx.planner)
         ctx.record_plan(self.plan)
         ctx.log.event("stage1", "mode", mode=self.plan.stage1.mode)
         points = [ctx.clip_z(p) for p in self.plan.approach]

@@ -17,7 +17,7 @@ from strawpick.runtime.control.eyes import Eyes
 from strawpick.runtime.control.motion import Motion, SensorWatch
 from strawpick.runtime.control.picklog import PickLog, jsonable
 from strawpick.runtime.hardware import PerceptionSource, Robot
-from strawpick.runtime.picking_config import PickingConfig
+from strawpick.runtime.picking_config import PickingConfig, planner_for
 
 #: The stages in order; "detach" closes the fingers and moves down.
 STAGES: tuple[str, ...] = ("stage1", "stage2", "stage3", "detach")
@@ -101,6 +101,7 @@ class PickContext:
         self, robot: Robot, perception: PerceptionSource, target_id: int, cfg: PickingConfig
     ) -> None:
         self.robot, self.perception, self.target_id, self.cfg = robot, perception, target_id, cfg
+        self.planner = planner_for(cfg)  # obstacle_extent resolved for the method
         self.log = PickLog(robot.clock)
         self.motion = Motion(
             robot.arm, robot.gripper, robot.clock, cfg.scara, cfg.control, self.log

@@ -53,7 +53,7 @@ class Hybrid(Policy):
     # --- stage 1 -------------------------------------------------------------------------------
 
     def plan1(self, ctx: PickContext, target: Box3D, view: View) -> Stage1Plan:
-        return plan_stage1(target, view.obstacles, ctx.cfg.gripper, ctx.cfg.planner)
+        return plan_stage1(target, view.obstacles, ctx.cfg.gripper, ctx.planner)
 
     def stage1(self, ctx: PickContext) -> None:
         view = ctx.eyes.look()
@@ -82,7 +82,7 @@ class Hybrid(Policy):
 
             def goal_p1() -> np.ndarray:
                 t = self.target_of(ctx, ctx.eyes.look())
-                off = ctx.cfg.planner.offset_push
+                off = ctx.planner.offset_push
                 return ctx.clip_z(t.bottom_center - np.array([0.0, 0.0, off]))
 
             ctx.sensed(ctx.motion.servo(goal_p1, c.p1_threshold, "P1"))
@@ -90,7 +90,7 @@ class Hybrid(Policy):
 
             def goal_low() -> np.ndarray:
                 t = self.target_of(ctx, ctx.eyes.look())
-                return ctx.clip_z(low_point(t, ctx.cfg.planner))
+                return ctx.clip_z(low_point(t, ctx.planner))
 
             ctx.sensed(ctx.motion.servo(goal_low, c.p1_threshold, "P1l"))
         ctx.log.event("stage1", "reached", point="P1", tip=ctx.motion.tip())
@@ -100,7 +100,7 @@ class Hybrid(Policy):
 
     def stage2(self, ctx: PickContext) -> None:
         """Look-and-move through the central layer, until the tip passes the target's top."""
-        c, pl = ctx.cfg.control, ctx.cfg.planner
+        c, pl = ctx.cfg.control, ctx.planner
         z_done = -np.inf
         while True:
             view = ctx.eyes.look()
@@ -150,7 +150,7 @@ class Hybrid(Policy):
             view = ctx.eyes.look()
             tip = ctx.motion.tip()
             rnd = plan_top_round(
-                view.target, view.obstacles, ctx.cfg.gripper, ctx.cfg.planner, float(tip[2]), z_done
+                view.target, view.obstacles, ctx.cfg.gripper, ctx.planner, float(tip[2]), z_done
             )
             if rnd is None:
                 break
@@ -220,7 +220,7 @@ class HybridPlus(Hybrid):
     def replan(
         self, ctx: PickContext, layer: str, target: Box3D, view: View, tip_z: float, z_done: float
     ) -> DragPush | None:
-        g, pl = ctx.cfg.gripper, ctx.cfg.planner
+        g, pl = ctx.cfg.gripper, ctx.planner
         if layer == "top":
             return plan_top_round(target, view.obstacles, g, pl, tip_z, z_done)
         rounds = plan_central_rounds(target, view.obstacles, g, pl, tip_z, z_done)

@@ -53,7 +53,7 @@ class Policy:
         until the upper IR sensor sees the berry past the cutter, or the arm's vertical limit
         (then :class:`PickAbort` "arm_limit": closing would cut the fruit); "skipped" when
         ``max_rounds_stage3`` rises did not get there."""
-        step = ctx.cfg.planner.step_z
+        step = ctx.planner.step_z
         for _ in range(ctx.cfg.control.max_rounds_stage3):
             if self.passed_cutter(ctx):
                 return

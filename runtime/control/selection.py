@@ -19,7 +19,7 @@ from collections.abc import Collection
 import numpy as np
 
 from strawpick.runtime.control.kinematics import ScaraConfig, inverse_all
-from strawpick.runtime.picking_config import PickingConfig
+from strawpick.runtime.picking_config import PickingConfig, planner_for
 from strawpick.runtime.planning.layers import isolation_by_layer, layer_geometry, layer_members
 from strawpick.runtime.planning.push import low_point
 from strawpick.types import Berry3D, Snapshot
@@ -35,7 +35,7 @@ def reachable(scara: ScaraConfig, berry: Berry3D, cfg: PickingConfig) -> bool:
 def difficulty(berry: Berry3D, others: list[Berry3D], cfg: PickingConfig) -> tuple[int, int]:
     """(layers not isolated, obstacles inside the RoI) of ``berry`` among ``others``."""
     boxes = [b.box for b in others]
-    geom = layer_geometry(berry.box, cfg.gripper, cfg.planner)
+    geom = layer_geometry(berry.box, cfg.gripper, planner_for(cfg))
     busy = sum(not iso for iso in isolation_by_layer(berry.box, boxes, geom).values())
     inside = sum(len(v) for v in layer_members(berry.box, boxes, geom).values())
     return busy, inside

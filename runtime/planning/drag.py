@@ -74,11 +74,12 @@ def drag_direction(offsets_xy: np.ndarray, fallback_xy: np.ndarray) -> DragDirec
 
 
 def ray_circle_intersections(
-    direction: np.ndarray, centers_xy: np.ndarray, radius: float
+    direction: np.ndarray, centers_xy: np.ndarray, radius: float | np.ndarray
 ) -> np.ndarray:
     """Distances t >= 0 along the ray O + t * direction where it crosses each circle.
 
     direction: (2,) unit vector from O. centers_xy: (N, 2) circle centres relative to O.
+    radius: one radius, or (N,) one per circle.
     Returns the sorted distances of every crossing (the E_i of Fig. 9(b)); a circle the ray
     misses or only touches behind O contributes none, a circle containing O exactly one (its
     exit), a circle ahead of O two (or one where the ray is tangent).
@@ -86,7 +87,7 @@ def ray_circle_intersections(
     u = np.asarray(direction, dtype=np.float64)
     c = np.asarray(centers_xy, dtype=np.float64).reshape(-1, 2)
     proj = c @ u  # (N,) u . c
-    disc = proj**2 - np.sum(c**2, axis=1) + radius**2
+    disc = proj**2 - np.sum(c**2, axis=1) + np.asarray(radius, dtype=np.float64) ** 2
     hits: list[float] = []
     for p, d in zip(proj, disc, strict=True):
         if d < 0:
@@ -109,13 +110,14 @@ def drag_magnitude(intersections: np.ndarray, cap: float) -> float:
 
 
 def drag_vector(
-    offsets_xy: np.ndarray, r_risk: float, cap: float, fallback_xy: np.ndarray
+    offsets_xy: np.ndarray, r_risk: float | np.ndarray, cap: float, fallback_xy: np.ndarray
 ) -> tuple[np.ndarray, DragDirection, np.ndarray]:
     """Eq. 3, 5 and 6 together: (D_drag (2,), DragDirection, intersections (M,)).
 
     The obstacles given both set the direction and, with their risk circles of radius
-    ``r_risk``, the magnitude; the drag ray is unbounded, so an intersection beyond the layer's
-    circle still counts (and is then capped, since k r_gri never exceeds the layer radius).
+    ``r_risk`` (one, or (N,) one per obstacle), the magnitude; the drag ray is unbounded, so an
+    intersection beyond the layer's circle still counts (and is then capped, since k r_gri
+    never exceeds the layer radius).
     """
     direction = drag_direction(offsets_xy, fallback_xy)
     hits = ray_circle_intersections(direction.unit, offsets_xy, r_risk)

@@ -14,6 +14,10 @@ Choices the paper leaves open (documented in docs/planner.md):
   top (top_z, top_z + h_top].
 - dis_ob_tar is the horizontal distance between the box centres (the paper's top view), and
   "shorter than r_risk" is strict.
+- With ``obstacle_extent`` (hybrid_plus by default) both tests subtract the obstacle's
+  horizontal radius (half its box length): the risk radius of obstacle i becomes
+  r_risk + radius_i (:func:`risk_radii`), and it lies in a layer when its body reaches into the
+  cylinder.
 """
 
 from __future__ import annotations
@@ -40,10 +44,20 @@ def horizontal_offsets(target: Box3D, obstacles: Sequence[Box3D]) -> np.ndarray:
     return centers - target.center[:2]
 
 
+def extent(box: Box3D, geom: LayerGeometry) -> float:
+    """The horizontal radius an obstacle counts with: half its box length, or 0 (centroids)."""
+    return float(max(box.size[0], box.size[1]) / 2) if geom.obstacle_extent else 0.0
+
+
+def risk_radii(obstacles: Sequence[Box3D], geom: LayerGeometry) -> np.ndarray:
+    """(N,) the risk circle radius around each obstacle: r_risk (+ its extent)."""
+    return np.array([geom.r_risk + extent(b, geom) for b in obstacles], dtype=np.float64)
+
+
 def layer_of(target: Box3D, obstacle: Box3D, geom: LayerGeometry) -> str | None:
     """The layer ("bottom", "central", "top") that ``obstacle`` lies in, or None (outside)."""
     z = float(obstacle.center[2])
-    d = float(np.hypot(*(obstacle.center[:2] - target.center[:2])))
+    d = float(np.hypot(*(obstacle.center[:2] - target.center[:2]))) - extent(obstacle, geom)
     lo_b, hi_b = geom.z_range["bottom"]
     lo_c, hi_c = geom.z_range["central"]
     lo_t, hi_t = geom.z_range["top"]
@@ -70,13 +84,14 @@ def layer_members(
     return {name: tuple(idx) for name, idx in members.items()}
 
 
-def within_risk(offsets_xy: np.ndarray, r_risk: float) -> np.ndarray:
-    """(N,) bool: dis_ob_tar < r_risk for each (N, 2) horizontal offset."""
+def within_risk(offsets_xy: np.ndarray, r_risk: float | np.ndarray) -> np.ndarray:
+    """(N,) bool: dis_ob_tar < r_risk for each (N, 2) horizontal offset (r_risk: one radius or
+    (N,), one per obstacle)."""
     offsets_xy = np.asarray(offsets_xy, dtype=np.float64).reshape(-1, 2)
     return np.hypot(offsets_xy[:, 0], offsets_xy[:, 1]) < r_risk
 
 
-def is_isolated(offsets_xy: np.ndarray, r_risk: float) -> bool:
+def is_isolated(offsets_xy: np.ndarray, r_risk: float | np.ndarray) -> bool:
     """True when no obstacle (given by its (N, 2) offset) lies inside the risk circle."""
     return not bool(np.any(within_risk(offsets_xy, r_risk)))
 
@@ -87,8 +102,9 @@ def isolation_by_layer(
     """For each layer, whether the target is isolated in it (no layer obstacle within r_risk)."""
     members = layer_members(target, obstacles, geom)
     offsets = horizontal_offsets(target, obstacles)
+    radii = risk_radii(obstacles, geom)
     return {
-        name: is_isolated(offsets[list(idx)], geom.r_risk) if idx else True
+        name: is_isolated(offsets[list(idx)], radii[list(idx)]) if idx else True
         for name, idx in members.items()
     }
 

@@ -25,13 +25,15 @@ class LayerGeometry:
 
     r_bot = r_cen = 2 r_gri, r_top = 3 r_gri by default; r_risk = r_gri + delta.
     z ranges (lo, hi): bottom (bottom_z - h_bot, bottom_z), central (bottom_z, top_z),
-    top (top_z, top_z + h_top) of the target's box.
+    top (top_z, top_z + h_top) of the target's box. obstacle_extent: whether obstacles count
+    with their horizontal radius (see :class:`PlannerConfig`).
     """
 
     r_gri: float
     r_risk: float
     radius: dict[str, float]
     z_range: dict[str, tuple[float, float]]
+    obstacle_extent: bool = False
 
     @staticmethod
     def around(
@@ -51,6 +53,7 @@ class LayerGeometry:
                 "central": (target_bottom_z, target_top_z),
                 "top": (target_top_z, target_top_z + planner.h_top),
             },
+            obstacle_extent=bool(planner.obstacle_extent),
         )
 
 

@@ -22,6 +22,7 @@ from strawpick.runtime.planning.layers import (
     is_isolated,
     layer_geometry,
     layer_members,
+    risk_radii,
 )
 from strawpick.runtime.planning.plan import Stage1Plan
 from strawpick.types import Box3D
@@ -66,7 +67,7 @@ def plan_stage1(
     members = layer_members(target, obstacles, geom)
     bottom = list(members["bottom"])
     offsets = horizontal_offsets(target, obstacles)[bottom]
-    if bottom and not is_isolated(offsets, geom.r_risk):
+    if bottom and not is_isolated(offsets, risk_radii(obstacles, geom)[bottom]):
         direction = drag_direction(offsets, fallback_direction(target))
         push = push_vector(direction.unit, geom.radius["bottom"])
         p0, p1 = push_points(target, push, planner.offset_push)

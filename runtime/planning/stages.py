@@ -33,6 +33,7 @@ from strawpick.runtime.planning.layers import (
     isolation_by_layer,
     layer_geometry,
     layer_members,
+    risk_radii,
 )
 from strawpick.runtime.planning.plan import DragPush, LayerGeometry, ScenePlan
 from strawpick.runtime.planning.push import fallback_direction, plan_stage1
@@ -52,12 +53,12 @@ def drag_push_round(
     """A, B, C, D for the obstacles ``group`` (indices into ``obstacles``) around ``target``.
 
     start_z is A's height, end_z that of C and D (raised to start_z if lower); the drag uses
-    Eq. 3, 5, 6 on the group's offsets with risk circles r_risk and the cap k r_gri.
+    Eq. 3, 5, 6 on the group's offsets with their risk circles (:func:`risk_radii`) and the
+    cap k r_gri.
     """
     offsets = horizontal_offsets(target, obstacles)[list(group)]
-    drag, direction, hits = drag_vector(
-        offsets, geom.r_risk, k * geom.r_gri, fallback_direction(target)
-    )
+    radii = risk_radii(obstacles, geom)[list(group)]
+    drag, direction, hits = drag_vector(offsets, radii, k * geom.r_gri, fallback_direction(target))
     end_z = max(end_z, start_z)
     ox, oy = (float(v) for v in target.center[:2])
     a = np.array([ox, oy, start_z])
@@ -87,11 +88,12 @@ def plan_central_rounds(
     low = _low_z(obstacles, central)
     groups = [tuple(central[j] for j in g) for g in group_by_height(low, planner.group_threshold)]
     offsets = horizontal_offsets(target, obstacles)
+    radii = risk_radii(obstacles, geom)
     rounds: list[DragPush] = []
     z = tip_z
     for n, group in enumerate(groups):
         upper = _low_z(obstacles, groups[n + 1]) if n + 1 < len(groups) else None
-        if is_isolated(offsets[list(group)], geom.r_risk):
+        if is_isolated(offsets[list(group)], radii[list(group)]):
             continue
         end_z = end_height(_low_z(obstacles, group), upper, planner.step_z, planner.offset_push)
         start_z = max(z, float(_low_z(obstacles, group).min()))
@@ -117,7 +119,8 @@ def plan_top_round(
     geom = layer_geometry(target, gripper, planner)
     top = [i for i in layer_members(target, obstacles, geom)["top"]]
     top = [i for i in top if obstacles[i].bottom_z > z_done]
-    if not top or is_isolated(horizontal_offsets(target, obstacles)[top], geom.r_risk):
+    offsets, radii = horizontal_offsets(target, obstacles), risk_radii(obstacles, geom)
+    if not top or is_isolated(offsets[top], radii[top]):
         return None
     low = _low_z(obstacles, top)
     order = [top[j] for j in np.argsort(low, kind="stable")]

@@ -22,6 +22,7 @@ from strawpick.runtime.planning.layers import (
     is_isolated,
     layer_geometry,
     layer_members,
+    risk_radii,
 )
 from strawpick.runtime.planning.plan import Stage1Plan, point_list
 from strawpick.runtime.planning.push import fallback_direction, plan_stage1
@@ -99,7 +100,9 @@ def plan_look_once(
     approach = [s1.P1] if s1.P0 is None else [s1.P0, *zigzag_horizontal(s1.P0, s1.P1, amp, n)]
     central_idx = list(members["central"])
     z0, z1 = float(s1.P1[2]), target.top_z
-    if central_idx and not is_isolated(offsets[central_idx], geom.r_risk):
+    if central_idx and not is_isolated(
+        offsets[central_idx], risk_radii(obstacles, geom)[central_idx]
+    ):
         toward = -drag_direction(offsets[central_idx], fallback_direction(target)).unit
         central = zigzag_vertical(target.center[:2], z0, z1, toward, amp, n)
     else:

@@ -217,3 +217,26 @@ def test_eq1_groups_and_eq2_end_heights():
     assert end_height(low[[0]], low[[3, 4]], 0.015, 0.001) == pytest.approx(0.2125)
     # no upper group
     assert end_height(low[[3, 4]], None, 0.015, 0.001) == pytest.approx(0.2565)
+
+
+def test_obstacle_extent_keeps_delta_clear_of_the_obstacle_surface():
+    from dataclasses import replace
+
+    from strawpick.runtime.picking_config import PickingConfig, planner_for
+
+    beside = [berry((0.030, 0.0), 0.19)]  # 30 mm away, radius 12.5 mm: 17.5 mm to its surface
+    assert plan_scene(TARGET, beside, G, P).stage2 == ()  # as centroids: outside r_risk
+    extent = replace(P, obstacle_extent=True)
+    (rnd,) = plan_scene(TARGET, beside, G, extent).stage2
+    # risk radius 25.5 + 12.5 = 38 mm around its centre: drag straight away by 38 - 30 = 8 mm,
+    # after which the ring (17.5 mm) is 8 mm = delta clear of the obstacle's surface.
+    assert rnd.drag == pytest.approx([-0.008, 0.0])
+    # an obstacle whose body reaches into the bottom cylinder belongs to it
+    reaching = [berry((0.045, 0.0), 0.14)]  # centre 45 mm > r_bot, surface at 32.5 mm
+    assert layer_members(TARGET, reaching, layer_geometry(TARGET, G, P))["bottom"] == ()
+    assert layer_members(TARGET, reaching, layer_geometry(TARGET, G, extent))["bottom"] == (0,)
+    # unset, the method decides: only hybrid_plus plans with extents
+    assert planner_for(PickingConfig(method="hybrid_plus")).obstacle_extent is True
+    assert planner_for(PickingConfig(method="hybrid")).obstacle_extent is False
+    off = PickingConfig(method="hybrid_plus", planner=replace(P, obstacle_extent=False))
+    assert planner_for(off).obstacle_extent is False

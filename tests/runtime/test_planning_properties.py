@@ -1,6 +1,7 @@
 """Invariants of the separation planner (hypothesis)."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 from hypothesis import given, settings
@@ -61,7 +62,11 @@ def to_boxes(specs):
 @settings(max_examples=150)
 @given(boxes)
 def test_drag_never_exceeds_k_r_gri_and_points_chain_upwards(specs):
-    plan = plan_scene(TARGET, to_boxes(specs), G, P)
+    for planner in (P, replace(P, obstacle_extent=True)):
+        check_rounds(plan_scene(TARGET, to_boxes(specs), G, planner))
+
+
+def check_rounds(plan):
     for rnd, k in [(r, P.k_central) for r in plan.stage2] + [(r, P.k_top) for r in plan.stage3]:
         assert float(np.hypot(*rnd.drag)) <= k * G.r_gri + 1e-12
         assert rnd.A[2] <= rnd.C[2] == rnd.D[2]

@@ -385,4 +385,6 @@ def test_hybrid_plus_reaches_each_drag_push_point_closed_loop():
     (rnd, *_) = [p for p in r.plans if p["stage"] == "stage2"]
     servo_labels = {c["label"] for c in r.log.records if c.get("op") == "servo_done"}
     assert set("ABCD") <= servo_labels
-    assert passed_near(world, np.array(rnd["B"]), 0.0015)  # the 5 mm drag was not cut short
+    # re-planned as the obstacles move, but never cut short by the settling threshold
+    reach = max(np.hypot(*(p[:2] - np.array(rnd["A"][:2]))) for p in world.trace)
+    assert reach > 0.8 * np.hypot(*rnd["drag"])
