@@ -195,6 +195,12 @@ class IdentityWriter:
         self.counts[name] = self.counts.get(name, 0) + 1
         return path
 
+    def remove(self, identity: str | int) -> None:
+        """Delete an identity folder written so far (a track too short to keep)."""
+        name = str(identity)
+        shutil.rmtree(self.root / name, ignore_errors=True)
+        self.counts.pop(name, None)
+
 
 @contextlib.contextmanager
 def identity_writer(dst: str | Path, *, overwrite: bool = False) -> Iterator[IdentityWriter]:

@@ -108,3 +108,104 @@ def test_cli_prints_the_table(sequences, tmp_path, capsys):
     out = capsys.readouterr().out
     assert "OVERALL" in out and "swing-4" in out
     assert cli.main(["eval", "tracker", "--sequences", str(tmp_path / "none")]) == 2
+
+
+# --- data reid-from-tracks ------------------------------------------------------------------
+
+COLOURS = np.array([[220, 30, 30], [30, 200, 40], [40, 60, 220], [230, 200, 30], [200, 40, 200]])
+
+
+@pytest.fixture(scope="module")
+def rendered(tmp_path_factory):
+    """A swing sequence with frames: each berry a filled ellipse in its own colour."""
+    from strawpick.datasets.mot import MotWriter
+
+    root = tmp_path_factory.mktemp("rendered")
+    cfg = SwingConfig(n_berries=5, n_frames=60, unripe_fraction=0.0, occlusion_rate=0.0)
+    frames = generate_swing_sequence(cfg, np.random.default_rng(7))
+    import cv2
+
+    with MotWriter(root, "vid", 22, cfg.width, cfg.height) as w:
+        for f in frames:
+            image = np.full((cfg.height, cfg.width, 3), 90, np.uint8)
+            for i in np.argsort(f.gt_visibility):  # the most hidden first: drawn behind
+                x1, y1, x2, y2 = f.gt_boxes_xyxy[i]
+                centre = (int((x1 + x2) / 2), int((y1 + y2) / 2))
+                axes = (int((x2 - x1) / 2), int((y2 - y1) / 2))
+                cv2.ellipse(image, centre, axes, 0, 0, 360, COLOURS[i].tolist(), -1)
+            w.add_frame(
+                image,
+                gt_ids=f.gt_ids,
+                gt_boxes_xyxy=f.gt_boxes_xyxy,
+                gt_classes=f.gt_classes,
+                gt_visibility=f.gt_visibility,
+                detections=f.detections,
+            )
+    return root / "vid", frames
+
+
+def dominant_colour(crop):
+    centre = crop[
+        crop.shape[0] // 3 : 2 * crop.shape[0] // 3, crop.shape[1] // 3 : -crop.shape[1] // 3
+    ]
+    return int(np.argmin(np.linalg.norm(COLOURS - centre.reshape(-1, 3).mean(0), axis=1)))
+
+
+def test_reid_from_ground_truth_gives_exact_identities(rendered, tmp_path):
+    from strawpick.datasets.reid import read_crop
+
+    seq, frames = rendered
+    code = cli.main(
+        [
+            "data",
+            "reid-from-tracks",
+            "--ground-truth",
+            str(seq),
+            "--out",
+            str(tmp_path / "ids"),
+            "--min-crops",
+            "5",
+        ]
+    )
+    assert code == 0
+    from strawpick.datasets.reid import read_identity_folders
+
+    ids = read_identity_folders(tmp_path / "ids")
+    for name, crops in ids.identities.items():
+        gt_id = int(name.split("_")[1])
+        expected = sum(f.gt_visibility[gt_id - 1] >= 0.5 for f in frames)
+        assert len(crops) == expected
+        assert dominant_colour(read_crop(ids.root / crops[0])) == gt_id - 1
+
+
+def test_reid_from_tracks_gives_one_berry_per_folder(rendered, tmp_path):
+    from strawpick.datasets.reid import identity_writer, read_crop
+    from strawpick.sim_eval.reid_cli import drop_small_identities, identities_from_tracks
+
+    seq, frames = rendered
+    by_frame = iter(frames)
+
+    class ReplayDetector:  # stands in for the ONNX detector: the sequence's own detections
+        def detect(self, image):
+            return next(by_frame).detections
+
+    with identity_writer(tmp_path / "ids") as w:
+        counts = identities_from_tracks([seq], w, ReplayDetector())
+        drop_small_identities(w, 5)
+    from strawpick.datasets.reid import read_identity_folders
+
+    ids = read_identity_folders(tmp_path / "ids")
+    assert sum(counts.values()) > 100 and len(ids.identities) >= 4
+    for crops in ids.identities.values():  # a track folder holds one berry (crops of a berry
+        # hidden behind another show the front one's colour: what a person prunes)
+        colours = np.array([dominant_colour(read_crop(ids.root / c)) for c in crops])
+        assert np.mean(colours == np.bincount(colours).argmax()) >= 0.9
+
+
+def test_reid_from_tracks_needs_a_detector(rendered, tmp_path, capsys):
+    seq, _ = rendered
+    assert (
+        cli.main(["data", "reid-from-tracks", "--videos", str(seq), "--out", str(tmp_path / "x")])
+        == 2
+    )
+    assert "needs --detector" in capsys.readouterr().err

@@ -1,0 +1,211 @@
+"""``strawpick data reid-from-tracks``: re-ID identity folders from videos or ground truth.
+
+Two sources, the paper's procedure and the simulator's shortcut:
+
+- **tracks** (:func:`identities_from_tracks`): run the detector and the Deep SORT tracker over
+  recorded videos and cut every confirmed track's matched detections into one folder per track
+  (``<video>_t<id>``). Tracks are not identities yet: a person prunes the folders (deletes the
+  wrong crops and the mixed tracks) before training, as the paper did.
+- **ground truth** (:func:`identities_from_ground_truth`): MOTChallenge sequences with gt.txt
+  and frames (what the simulator writes) give exact identities (``<seq>_<id>``); no pruning.
+
+Videos are MOTChallenge sequence folders (``img1/``), recorded RGB-D session folders
+(``strawpick perceive`` recordings) or video files OpenCV reads. Crops are the detection
+boxes' pixels as they are; training letterboxes them. Identities with fewer than
+``min_crops`` crops are left out.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+from typing import Protocol
+
+import cv2
+import numpy as np
+
+from strawpick.cli import Command
+from strawpick.datasets.mot import list_sequences, read_frame, read_mot_txt, read_seqinfo
+from strawpick.datasets.reid import (
+    IdentitySet,
+    IdentityWriter,
+    identity_writer,
+    read_identity_folders,
+)
+from strawpick.runtime.tracking.tracker import Tracker, TrackerConfig
+from strawpick.types import Detections
+
+VIDEO_EXTS = (".mp4", ".avi", ".mov", ".mkv", ".webm")
+
+
+class Detector(Protocol):
+    def detect(self, color_rgb: np.ndarray) -> Detections: ...
+
+
+class FeatureExtractor(Protocol):
+    def features(self, color_rgb: np.ndarray, boxes_xyxy: np.ndarray) -> np.ndarray: ...
+
+
+def crop_box(image: np.ndarray, box_xyxy: np.ndarray) -> np.ndarray | None:
+    """The pixels of one xyxy box (clipped to the image), or None when nothing is left."""
+    h, w = image.shape[:2]
+    x1, y1 = int(max(0, np.floor(box_xyxy[0]))), int(max(0, np.floor(box_xyxy[1])))
+    x2, y2 = int(min(w, np.ceil(box_xyxy[2]))), int(min(h, np.ceil(box_xyxy[3])))
+    if x2 - x1 < 2 or y2 - y1 < 2:
+        return None
+    return np.ascontiguousarray(image[y1:y2, x1:x2])
+
+
+def video_frames(source: Path) -> Iterator[np.ndarray]:
+    """(H, W, 3) uint8 RGB frames of a MOTChallenge sequence, a session folder or a video."""
+    if (source / "seqinfo.ini").exists():
+        info = read_seqinfo(source)
+        for f in range(1, info.length + 1):
+            yield read_frame(source, info, f)
+    elif source.is_file() and source.suffix.lower() in VIDEO_EXTS:
+        capture = cv2.VideoCapture(str(source))
+        if not capture.isOpened():
+            raise OSError(f"{source}: OpenCV cannot open this video")
+        try:
+            while True:
+                ok, bgr = capture.read()
+                if not ok:
+                    break
+                yield cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+        finally:
+            capture.release()
+    elif (source / "color").is_dir():
+        from strawpick.runtime.camera_recording import RecordingCamera
+
+        camera = RecordingCamera(source)
+        for i in range(len(camera)):
+            yield camera.read(i).color
+    else:
+        raise OSError(
+            f"{source}: not a MOTChallenge sequence, a recorded session or a video "
+            f"({', '.join(VIDEO_EXTS)})"
+        )
+
+
+def identities_from_tracks(
+    videos: Sequence[Path],
+    writer: IdentityWriter,
+    detector: Detector,
+    descriptor: FeatureExtractor | None = None,
+    tracker: TrackerConfig | None = None,
+    stride: int = 1,
+) -> dict[str, int]:
+    """Track each video from scratch and write every confirmed track's matched detection crops
+    (every ``stride``-th frame) -> crops written per identity folder."""
+    for video in videos:
+        t = Tracker(tracker)
+        for index, image in enumerate(video_frames(video)):
+            detections = detector.detect(image)
+            if descriptor is not None and len(detections):
+                features = descriptor.features(image, detections.boxes_xyxy)
+            else:  # no appearance: association by the Kalman gate, IoU and recovery
+                features = np.zeros((len(detections), 1), np.float32)
+            t.predict()
+            outputs = t.update(detections, features)
+            if index % stride:
+                continue
+            for out in outputs:
+                crop = crop_box(image, detections.boxes_xyxy[out.detection_index])
+                if crop is not None:
+                    writer.add(f"{video.stem}_t{out.track_id:05d}", index, crop)
+    return dict(writer.counts)
+
+
+def identities_from_ground_truth(
+    sequences: Sequence[Path],
+    writer: IdentityWriter,
+    classes: Sequence[int] = (1,),
+    min_visibility: float = 0.5,
+    stride: int = 1,
+) -> dict[str, int]:
+    """Exact identities from MOTChallenge ground truth: one folder per (sequence, gt id) with
+    its boxes of ``classes`` at ``min_visibility`` or more -> crops per identity folder."""
+    for seq in sequences:
+        info = read_seqinfo(seq)
+        gt = read_mot_txt(seq / "gt" / "gt.txt")
+        gt = gt.select((gt.conf != 0) & np.isin(gt.classes, classes))
+        gt = gt.select(gt.visibility >= min_visibility)
+        for frame in range(1, info.length + 1, stride):
+            rows = gt.at_frame(frame)
+            if not len(rows):
+                continue
+            image = read_frame(seq, info, frame)
+            for track_id, box in zip(rows.ids, rows.boxes_xyxy, strict=True):
+                crop = crop_box(image, box)
+                if crop is not None:
+                    writer.add(f"{info.name}_{int(track_id):05d}", frame, crop)
+    return dict(writer.counts)
+
+
+def drop_small_identities(writer: IdentityWriter, min_crops: int) -> list[str]:
+    """Remove the folders with fewer than ``min_crops`` crops -> their names."""
+    small = [name for name, n in writer.counts.items() if n < min_crops]
+    for name in small:
+        writer.remove(name)
+    return small
+
+
+def _configure(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--out", type=Path, required=True, help="identity folders to write")
+    source = p.add_mutually_exclusive_group(required=True)
+    source.add_argument("--videos", type=Path, nargs="+", help="videos to detect and track")
+    source.add_argument(
+        "--ground-truth", type=Path, help="MOTChallenge sequence(s) with gt.txt and frames"
+    )
+    p.add_argument("--detector", type=Path, help="detector ONNX (with --videos)")
+    p.add_argument("--descriptor", type=Path, help="descriptor ONNX (default: no appearance)")
+    p.add_argument("--tracker", type=Path, help="YAML with TrackerConfig fields")
+    p.add_argument("--stride", type=int, default=1, help="keep every N-th frame's crops")
+    p.add_argument("--min-crops", type=int, default=10, help="smaller identities are left out")
+    p.add_argument("--classes", type=int, nargs="+", default=[1], help="gt classes (1 ripe)")
+    p.add_argument("--min-visibility", type=float, default=0.5, help="gt rows below: no crop")
+    p.add_argument("--overwrite", action="store_true")
+
+
+def build_identities(args: argparse.Namespace) -> IdentitySet:
+    """The command's work: the chosen source into identity folders at ``args.out``."""
+    from strawpick.config import load_yaml
+
+    if args.stride < 1:
+        raise ValueError(f"--stride must be >= 1, got {args.stride}")
+    with identity_writer(args.out, overwrite=args.overwrite) as writer:
+        if args.ground_truth is not None:
+            sequences = list_sequences(args.ground_truth)
+            identities_from_ground_truth(
+                sequences, writer, args.classes, args.min_visibility, args.stride
+            )
+        else:
+            if args.detector is None:
+                raise ValueError("--videos needs --detector (a detector ONNX file)")
+            from strawpick.runtime.descriptor import OnnxDescriptor
+            from strawpick.runtime.detector import OnnxDetector
+
+            tracker = load_yaml(TrackerConfig, args.tracker) if args.tracker else None
+            descriptor = OnnxDescriptor(args.descriptor) if args.descriptor else None
+            detector = OnnxDetector(args.detector)
+            identities_from_tracks(args.videos, writer, detector, descriptor, tracker, args.stride)
+        drop_small_identities(writer, args.min_crops)
+        if not writer.counts:
+            raise ValueError(f"no identity with {args.min_crops} crops or more was found")
+    return read_identity_folders(args.out)
+
+
+def _run(args: argparse.Namespace) -> int:
+    try:
+        ids = build_identities(args)
+    except (ValueError, OSError) as exc:
+        print(f"strawpick data reid-from-tracks: {exc}", file=sys.stderr)
+        return 2
+    hint = "" if args.ground_truth is not None else " (prune the wrong crops before training)"
+    print(f"{len(ids.identities)} identities, {ids.num_images} crops in {args.out}{hint}")
+    return 0
+
+
+REID_FROM_TRACKS = Command(_configure, _run)
