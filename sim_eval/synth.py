@@ -6,7 +6,8 @@ Output folder::
     OUT/detection/labelme/    labelme JSON                         segmentation render
     OUT/masks/<image>.png     16-bit instance masks (berry id + 1, 0 background), if asked
     OUT/reid/<identity>/...   one folder of crops per berry (strawpick.datasets.reid)
-    OUT/mot/<seq>/            img1/000001.jpg, gt/gt.txt, seqinfo.ini (MOTChallenge)
+    OUT/mot/<seq>/            img1/000001.jpg, gt/gt.txt, seqinfo.ini (MOTChallenge, written
+                              by strawpick.datasets.mot; MOT ids are berry id + 1)
     OUT/synth_config.yaml     the config that made it
 
 Every box is the box of the berry's visible pixels in the segmentation render (pixel edges), with
@@ -31,6 +32,7 @@ from tqdm import tqdm
 from strawpick import CLASS_NAMES
 from strawpick.config import check_range, save_yaml, spec
 from strawpick.datasets import DetectionSet, Sample, write_dataset
+from strawpick.datasets.mot import MotWriter
 from strawpick.datasets.reid import IdentityWriter, identity_writer
 from strawpick.runtime.control.kinematics import inverse
 from strawpick.sim_eval.camera import BerryView, SimCamera, berry_views
@@ -189,7 +191,6 @@ def write_sequence(cfg: SynthConfig, out: Path, index: int, writer: IdentityWrit
     camera, arm, clock = SimCamera(world, rng), SimArm(world), SimClock(world)
     SimGripper(world)
     name = f"sim-{index:04d}"
-    root = out / "mot" / name
     waypoints = _push_waypoints(world)
     try:  # start below the cluster, so that the push happens during the sequence
         arm.move_joints(inverse(arm.cfg, waypoints.pop(0), near=arm.joints().q))
@@ -197,33 +198,26 @@ def write_sequence(cfg: SynthConfig, out: Path, index: int, writer: IdentityWrit
             clock.sleep(0.05)
     except ValueError:
         waypoints.clear()
-    lines: list[str] = []
-    for frame_no in range(1, cfg.sequence_frames + 1):
-        if not arm.is_moving() and waypoints:
-            try:
-                arm.move_joints(inverse(arm.cfg, waypoints.pop(0), near=arm.joints().q), 0.4)
-            except ValueError:
-                waypoints.clear()  # unreachable for this camera/scene: only the swing remains
-        clock.sleep(1.0 / cfg.fps)
-        frame = render_labelled(world, camera)
-        _write_image(root / "img1" / f"{frame_no:06d}.jpg", frame.color, cfg.jpeg_quality)
-        for v in frame.views:
-            x1, y1, x2, y2 = v.visible_xyxy  # type: ignore[misc]
-            lines.append(
-                f"{frame_no},{v.berry + 1},{x1:g},{y1:g},{x2 - x1:g},{y2 - y1:g},1,"
-                f"{CLASS_NAMES.index(v.cls) + 1},{1.0 - v.occlusion:.4f}"
-            )
-        _crops(writer, frame, f"q{index:04d}", frame_no, cfg)
-    camera.close()
-    (root / "gt").mkdir(parents=True, exist_ok=True)
-    (root / "gt" / "gt.txt").write_text("\n".join(lines) + "\n")
     intr = world.cfg.camera.intrinsics
-    (root / "seqinfo.ini").write_text(
-        f"[Sequence]\nname={name}\nimDir=img1\nframeRate={cfg.fps:g}\n"
-        f"seqLength={cfg.sequence_frames}\nimWidth={intr.width}\nimHeight={intr.height}\n"
-        "imExt=.jpg\n"
-    )
-    return root
+    with MotWriter(out / "mot", name, cfg.fps, intr.width, intr.height) as mot:
+        for frame_no in range(1, cfg.sequence_frames + 1):
+            if not arm.is_moving() and waypoints:
+                try:
+                    arm.move_joints(inverse(arm.cfg, waypoints.pop(0), near=arm.joints().q), 0.4)
+                except ValueError:
+                    waypoints.clear()  # unreachable for this camera/scene: only the swing remains
+            clock.sleep(1.0 / cfg.fps)
+            frame = render_labelled(world, camera)
+            mot.add_frame(
+                frame.color,
+                gt_ids=np.array([v.berry + 1 for v in frame.views], np.int64),
+                gt_boxes_xyxy=np.array([v.visible_xyxy for v in frame.views]).reshape(-1, 4),
+                gt_classes=np.array([CLASS_NAMES.index(v.cls) for v in frame.views], np.int64),
+                gt_visibility=np.array([1.0 - v.occlusion for v in frame.views]),
+            )
+            _crops(writer, frame, f"q{index:04d}", frame_no, cfg)
+    camera.close()
+    return mot.seq_dir
 
 
 def synthesise(cfg: SynthConfig, out: str | Path) -> dict[str, Any]:

@@ -4,7 +4,6 @@ same dataset, MOT and re-ID layouts."""
 from __future__ import annotations
 
 import argparse
-import configparser
 from pathlib import Path
 
 import cv2
@@ -80,17 +79,19 @@ def test_low_visibility_boxes_are_marked_not_dropped() -> None:
 
 
 def test_mot_sequence_and_reid_layout(out: Path) -> None:
+    from strawpick.datasets.mot import read_mot_txt, read_seqinfo
+
     seq = out / "mot" / "sim-0000"
-    info = configparser.ConfigParser()
-    info.read(seq / "seqinfo.ini")
-    length = int(info["Sequence"]["seqLength"])
-    assert length == 4 and len(list((seq / "img1").glob("*.jpg"))) == 4
-    assert (seq / "img1" / "000001.jpg").is_file()
-    rows = np.loadtxt(seq / "gt" / "gt.txt", delimiter=",").reshape(-1, 9)
-    assert set(rows[:, 0].astype(int)) <= set(range(1, length + 1))
-    assert np.all(rows[:, 1] >= 1) and np.all(rows[:, 4:6] > 0)
-    assert np.all(rows[:, 2] + rows[:, 4] <= 640) and np.all(rows[:, 3] + rows[:, 5] <= 480)
-    assert set(rows[:, 7].astype(int)) <= {1, 2} and np.all((rows[:, 8] >= 0) & (rows[:, 8] <= 1))
+    info = read_seqinfo(seq)
+    assert (info.length, info.width, info.height) == (4, 640, 480)
+    assert len(list((seq / "img1").glob("*.jpg"))) == 4
+    rows = read_mot_txt(seq / "gt" / "gt.txt")
+    assert len(rows) > 0 and set(rows.frame.tolist()) <= set(range(1, 5))
+    assert np.all(rows.ids >= 1) and np.all(rows.boxes_tlwh[:, 2:] > 0)
+    xyxy = rows.boxes_xyxy
+    assert np.all(xyxy[:, 2] <= 640) and np.all(xyxy[:, 3] <= 480)
+    assert set(rows.classes.tolist()) <= {1, 2}
+    assert np.all((rows.visibility >= 0) & (rows.visibility <= 1))
     folders = [p for p in (out / "reid").iterdir() if p.is_dir()]
     assert folders
     for folder in folders:
