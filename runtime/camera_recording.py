@@ -113,7 +113,7 @@ def read_timestamps(folder: Path) -> list[float]:
         raise RecordingError(f"{path}: no timestamps file") from None
     if not rows or rows[0] != ["frame", "timestamp_s"]:
         raise RecordingError(f"{path}:1: expected the header 'frame,timestamp_s'")
-    stamps = []
+    stamps: list[float] = []
     for line, row in enumerate(rows[1:], start=2):
         try:
             index, stamp = int(row[0]), float(row[1])
@@ -190,7 +190,7 @@ class RecordingTap:
 
     @property
     def intrinsics(self) -> Intrinsics:
-        return self.camera.intrinsics  # type: ignore[attr-defined,no-any-return]
+        return self.camera.intrinsics  # type: ignore[attr-defined]
 
     def grab(self) -> RGBDFrame:
         frame: RGBDFrame = self.camera.grab()  # type: ignore[attr-defined]

@@ -95,14 +95,14 @@ def fast_preprocess(image_rgb: np.ndarray, info: LetterboxInfo) -> np.ndarray:
     sx = (info.src_w - 1) / (info.new_w - 1) if info.new_w > 1 else 0.0
     sy = (info.src_h - 1) / (info.new_h - 1) if info.new_h > 1 else 0.0
     matrix = np.array([[sx, 0.0, 0.0], [0.0, sy, 0.0]])
-    resized = cv2.warpAffine(
+    resized: np.ndarray = cv2.warpAffine(
         src,
         matrix,
         (info.new_w, info.new_h),
         flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
         borderMode=cv2.BORDER_REPLICATE,
     )
-    resized *= np.float32(1.0 / 255.0)
+    resized = resized * np.float32(1.0 / 255.0)
     if info.letterbox:
         canvas = np.full((info.net_h, info.net_w, 3), LETTERBOX_FILL, np.float32)
         canvas[info.dy : info.dy + info.new_h, info.dx : info.dx + info.new_w] = resized

@@ -110,8 +110,10 @@ def colour_masks(
     """(H, W, 3) uint8 RGB -> (red, green) (H, W) uint8 masks (1 = kept), step 1."""
     hsv = cv2.cvtColor(np.ascontiguousarray(color_rgb), cv2.COLOR_RGB2HSV)
     s, v = config.min_saturation, config.min_value
-    red = cv2.inRange(hsv, (0, s, v), (config.ripe_hue_max, 255, 255))
-    red |= cv2.inRange(hsv, (config.ripe_hue_min, s, v), (180, 255, 255))
+    red = cv2.bitwise_or(
+        cv2.inRange(hsv, (0, s, v), (config.ripe_hue_max, 255, 255)),
+        cv2.inRange(hsv, (config.ripe_hue_min, s, v), (180, 255, 255)),
+    )
     green = cv2.inRange(hsv, (config.unripe_hue_min, s, v), (config.unripe_hue_max, 255, 255))
     return red // 255, green // 255
 

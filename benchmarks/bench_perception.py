@@ -1,0 +1,240 @@
+"""Perception loop rate against the number of ripe berries in view (the paper's Fig. 11b).
+
+For each model (yolov4-tiny-strawberry and yolov4-strawberry at 416, random weights: the cost
+of a network does not depend on its weights) and each count of ripe berries N, a synthetic
+640x480 RGB-D scene holds N ripe berries (plus N // 3 unripe ones) that drift a little from
+frame to frame. Each frame runs the full loop of
+:class:`strawpick.runtime.perception.PerceptionLoop`:
+the ONNX detector on the frame (timed: it is the real network on the real frame), the Deep SORT
+tracker with the ONNX descriptor on all ripe crops, and the localisation. Because an untrained
+network finds nothing meaningful, the detector wrapper returns the scene's true boxes after
+running the network, so tracking and localisation see exactly N ripe berries.
+
+Prints a table (FPS end to end and ms per step) and writes a PNG like Fig. 11b, plus the
+non-detector share at the largest N (goal: < 10% of the detector's time) and the tiny model's
+loop rate (goal: >= 25 FPS on 2 cores).
+
+    .venv/bin/python benchmarks/bench_perception.py [--frames 12] [--counts 1,5,10,20,30]
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import io
+import os
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from strawpick.geometry import Intrinsics
+from strawpick.runtime.descriptor import OnnxDescriptor
+from strawpick.runtime.detector import DetectorConfig, OnnxDetector
+from strawpick.runtime.perception import PerceptionConfig, PerceptionLoop
+from strawpick.runtime.threads import set_runtime_threads
+from strawpick.types import Detections, RGBDFrame
+
+INTR = Intrinsics(640, 480, 615.0, 615.0, 320.0, 240.0)
+CACHE = Path(os.environ.get("STRAWPICK_BENCH_CACHE", "/tmp/strawpick-bench"))
+
+
+def export_models(size: int) -> dict[str, Path]:
+    """ONNX files of both bundled cfgs at ``size`` and the descriptor (cached)."""
+    import torch
+
+    from strawpick.export.onnx_export import (
+        DescriptorExportConfig,
+        DetectorExportConfig,
+        export_descriptor,
+        export_detector,
+    )
+    from strawpick.models.darknet import Darknet
+    from strawpick.models.descriptor import Descriptor
+    from strawpick.models.zoo import resolve_cfg
+
+    CACHE.mkdir(parents=True, exist_ok=True)
+    paths = {}
+    for name in ("yolov4-tiny-strawberry", "yolov4-strawberry"):
+        path = CACHE / f"{name}-{size}.onnx"
+        if not path.exists():
+            torch.manual_seed(0)
+            model = Darknet.from_file(str(resolve_cfg(name)))
+            config = DetectorExportConfig(input_width=size, input_height=size)
+            with contextlib.redirect_stdout(io.StringIO()):
+                export_detector(model, path, config)
+        paths[name] = path
+    path = CACHE / "descriptor-128x64.onnx"
+    if not path.exists():
+        torch.manual_seed(0)
+        export_descriptor(
+            Descriptor().eval(),
+            path,
+            DescriptorExportConfig(),
+            input_width=64,
+            input_height=128,
+            feature_dim=128,
+        )
+    paths["descriptor"] = path
+    return paths
+
+
+class SceneCamera:
+    """N ripe + N // 3 unripe discs on a leafy background; berries drift 1 px per frame."""
+
+    def __init__(self, n_ripe: int, seed: int = 0) -> None:
+        rng = np.random.default_rng(seed)
+        n = n_ripe + n_ripe // 3
+        self.ripe = np.arange(n) < n_ripe
+        # a grid of positions so that berries do not merge
+        cells = rng.permutation(48)[:n]
+        self.centres = np.stack([60 + (cells % 8) * 74, 50 + (cells // 8) * 72], 1).astype(float)
+        self.radii = rng.uniform(16, 26, n)
+        self.depths = rng.uniform(0.35, 0.6, n)
+        self.background = rng.integers(40, 90, (480, 640, 3)).astype(np.uint8)
+        self.t = 0
+        self.intrinsics = INTR
+
+    def boxes(self) -> np.ndarray:
+        """(N, 4) xyxy of the last frame grabbed."""
+        c = self.centres + [(self.t - 1) % 10, 0]
+        r = self.radii[:, None]
+        return np.concatenate([c - r, c + r], 1)
+
+    def grab(self) -> RGBDFrame:
+        color = self.background.copy()
+        depth = np.full((480, 640), 0.9, np.float32)
+        for (x, y), r, z, ripe in zip(
+            self.centres + [self.t % 10, 0], self.radii, self.depths, self.ripe, strict=True
+        ):
+            colour = (200, 25, 35) if ripe else (60, 170, 60)
+            cv2.circle(color, (int(x), int(y)), int(r), colour, -1)
+            cv2.circle(depth, (int(x), int(y)), int(r), float(z), -1)
+        frame = RGBDFrame(color, depth, self.t / 30, INTR)
+        self.t += 1
+        return frame
+
+    def close(self) -> None:
+        pass
+
+
+class NetworkThenTruth:
+    """Runs the ONNX detector on the frame, then reports the scene's true boxes."""
+
+    def __init__(self, detector: OnnxDetector, camera: SceneCamera) -> None:
+        self.detector, self.camera = detector, camera
+
+    def detect(self, color_rgb: np.ndarray) -> Detections:
+        self.detector.detect(color_rgb)
+        boxes = self.camera.boxes()
+        classes = np.where(self.camera.ripe, 0, 1)
+        return Detections(boxes.astype(np.float32), np.full(len(boxes), 0.9, np.float32), classes)
+
+
+def measure(
+    paths: dict[str, Path], model: str, n: int, frames: int, threads: int, appearance: bool
+) -> dict:
+    camera = SceneCamera(n)
+    detector = OnnxDetector(paths[model], DetectorConfig(intra_op_threads=threads))
+    descriptor = None
+    if appearance:
+        descriptor = OnnxDescriptor(paths["descriptor"], intra_op_threads=threads)
+    loop = PerceptionLoop(
+        camera, NetworkThenTruth(detector, camera), np.eye(4), PerceptionConfig(), descriptor
+    )
+    steps = []
+    for i in range(frames + 3):
+        snapshot = loop.snapshot()
+        if i >= 3:  # warm-up: sessions, tracker confirmation
+            steps.append(dict(snapshot.latency_s))
+    med = {k: float(np.median([s[k] for s in steps])) for k in steps[0]}
+    med["n_localised"] = len(snapshot.berries)
+    return med
+
+
+def plot(rows: list[dict], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    for model in sorted({r["model"] for r in rows}):
+        sub = [r for r in rows if r["model"] == model]
+        ns = [r["n"] for r in sub]
+        axes[0].plot(ns, [1 / r["total"] for r in sub], "o-", label=model)
+        axes[0].plot(
+            ns, [1 / r["detect"] for r in sub], "--", alpha=0.5, label=f"{model} detector only"
+        )
+    axes[0].set(xlabel="ripe berries in view", ylabel="loop rate (FPS)", title="Loop rate")
+    axes[0].axhline(25, color="grey", lw=0.8, ls=":")
+    axes[0].legend(fontsize=7)
+    tiny = [r for r in rows if r["model"] == "yolov4-tiny-strawberry"] or rows
+    ns = np.array([r["n"] for r in tiny])
+    bottom = np.zeros(len(tiny))
+    for key in ("detect", "describe", "track", "localise"):
+        values = np.array([r[key] * 1000 for r in tiny])
+        axes[1].bar(ns, values, bottom=bottom, label=key, width=1.5)
+        bottom += values
+    axes[1].set(
+        xlabel="ripe berries in view",
+        ylabel="ms per frame",
+        title="yolov4-tiny-strawberry: time per step",
+    )
+    axes[1].legend(fontsize=7)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--frames", type=int, default=12)
+    parser.add_argument("--counts", default="1,5,10,15,20,25,30")
+    parser.add_argument("--threads", type=int, default=2, help="ONNX Runtime intra-op threads")
+    parser.add_argument("--size", type=int, default=416)
+    parser.add_argument("--models", default="yolov4-tiny-strawberry,yolov4-strawberry")
+    parser.add_argument("--out", type=Path, default=Path("benchmarks/out/perception.png"))
+    parser.add_argument(
+        "--appearance",
+        choices=("on", "off", "both"),
+        default="both",
+        help="Deep SORT with the appearance descriptor, without (motion + IoU), or both",
+    )
+    args = parser.parse_args()
+    set_runtime_threads(1)  # BLAS: the tracker's small matrices (runtime/threads.py)
+    paths = export_models(args.size)
+    rows = []
+    print(
+        f"{'model':<36} {'N':>3} {'FPS':>6} {'detect':>8} {'describe':>9} {'track':>7} "
+        f"{'localise':>9} {'non-det/det':>11}  (ms, median of {args.frames} frames)"
+    )
+    modes = {"on": [True], "off": [False], "both": [True, False]}[args.appearance]
+    variants = [(m, a) for m in args.models.split(",") for a in modes]
+    for model, appearance in variants:
+        label = model + ("" if appearance else " (no descr.)")
+        for n in (int(v) for v in args.counts.split(",")):
+            r = measure(paths, model, n, args.frames, args.threads, appearance)
+            r.update(model=label, n=n)
+            rows.append(r)
+            non_det = r["describe"] + r["track"] + r["localise"]
+            print(
+                f"{model:<24} {n:>3} {1 / r['total']:>6.1f} {r['detect'] * 1e3:>8.1f} "
+                f"{r['describe'] * 1e3:>9.2f} {r['track'] * 1e3:>7.2f} "
+                f"{r['localise'] * 1e3:>9.2f} {non_det / r['detect']:>10.1%}"
+            )
+    plot(rows, args.out)
+    print(f"wrote {args.out}")
+    for model in sorted({r["model"] for r in rows}):
+        last = max((r for r in rows if r["model"] == model), key=lambda r: r["n"])
+        non_det = last["describe"] + last["track"] + last["localise"]
+        print(
+            f"{model}: at {last['n']} berries the non-detector part is "
+            f"{non_det / last['detect']:.1%} of the detector's time (goal < 10%); "
+            f"localisation alone {last['localise'] / last['detect']:.1%}; "
+            f"loop {1 / last['total']:.1f} FPS"
+        )
+
+
+if __name__ == "__main__":
+    main()
