@@ -59,6 +59,7 @@ class LookOnce(Policy):
         view = ctx.eyes.look()
         self.xy = view.target.center[:2].copy()
         self.plan = plan_look_once(view.target, view.obstacles, ctx.cfg.gripper, ctx.planner)
+        ctx.record_plan(self.plan.stage1)  # the stage-1 record every method has first
         ctx.record_plan(self.plan)
         ctx.log.event("stage1", "mode", mode=self.plan.stage1.mode)
         points = [ctx.clip_z(p) for p in self.plan.approach]

@@ -328,7 +328,8 @@ def test_look_once_perceives_once_and_zigzags():
     world = World(TARGET, [berry(-0.015, 0.0, 0.1475), berry(-0.020, 0.005, 0.185)])
     r = run(world, "look_once")
     assert sum(x["kind"] == "snapshot" for x in r.log.records) == 1
-    plan = r.plans[0]
+    assert r.plans[0]["mode"] == "push" and r.plans[0]["P1"] == pytest.approx([0.3, 0.05, 0.179])
+    plan = r.plans[1]
     assert len(plan["approach"]) == 1 + PickingConfig().planner.zigzag_segments
     assert len(plan["central"]) == PickingConfig().planner.zigzag_segments
 
