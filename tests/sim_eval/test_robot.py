@@ -141,3 +141,22 @@ def test_closing_with_the_berry_below_the_cutter_cuts_nothing() -> None:
     gripper.close()
     clock.sleep(0.6)
     assert not world.is_cut(0)
+
+
+def test_wide_opening_and_the_assembled_robot() -> None:
+    from strawpick.runtime.hardware import Camera, Robot
+    from strawpick.sim_eval.robot import sim_robot
+
+    world = World(_far())
+    robot = sim_robot(world)
+    assert isinstance(robot, Robot) and isinstance(robot.camera, Camera)
+    assert robot.camera_to_arm.shape == (4, 4)
+    robot.gripper.open(wide=True)
+    robot.clock.sleep(0.5)
+    state = robot.gripper.state()
+    assert state.opening_radius == pytest.approx(robot.gripper.cfg.r_wide, abs=1e-3)
+    assert not state.busy and not state.berry_inside
+    robot.gripper.close()
+    robot.clock.sleep(0.5)
+    assert robot.gripper.state().opening_radius == 0.0
+    robot.camera.close()
