@@ -211,7 +211,7 @@ class SimGripper:
             if world.is_cut(b):
                 continue
             crossing = world.peduncle_crossing(b)
-            if crossing is None or crossing >= self._closing_from:  # type: ignore[operator]
+            if crossing is None or crossing >= self._closing_from:
                 continue
             if fully or ring <= crossing + self.cfg.finger_radius + 0.002:
                 world.cut(b)

@@ -309,17 +309,17 @@ def _leaves(rng: np.random.Generator, cfg: ScenarioConfig, n: int) -> tuple[Leaf
     leaves = []
     for _ in range(n):
         pos = (
-            rng.uniform(-0.3, 0.3),
-            cfg.row_edge_y - rng.uniform(-0.02, 0.06),
-            cfg.table_z - rng.uniform(0.0, 0.08),
+            float(rng.uniform(-0.3, 0.3)),
+            float(cfg.row_edge_y - rng.uniform(-0.02, 0.06)),
+            float(cfg.table_z - rng.uniform(0.0, 0.08)),
         )
-        size = (rng.uniform(0.025, 0.045), rng.uniform(0.02, 0.035), 0.0015)
+        size = (float(rng.uniform(0.025, 0.045)), float(rng.uniform(0.02, 0.035)), 0.0015)
         green = rng.uniform(0.6, 1.0)
         rgba = (0.12 * green, 0.42 * green, 0.10 * green, 1.0)
         leaves.append(
             LeafSpec(
-                tuple(float(v) for v in pos),
-                size,  # type: ignore[arg-type]
+                pos,
+                size,
                 float(rng.uniform(0.6, 1.4)),
                 float(rng.uniform(-0.5, 0.5)),
                 rgba,
@@ -350,7 +350,7 @@ def generate(kind: str, seed: int, cfg: ScenarioConfig | None = None) -> Scenari
     if kind == "swing":
         angle = rng.uniform(-np.pi, np.pi)
         v = cfg.swing_speed * np.array([np.cos(angle), np.sin(angle), 0.0])
-        berries[0] = replace(berries[0], swing=tuple(float(c) for c in v))
+        berries[0] = replace(berries[0], swing=(float(v[0]), float(v[1]), 0.0))
         wind = tuple(
             (
                 float(rng.uniform(0.5, 4.0)),

@@ -132,7 +132,7 @@ def _crops(
     if writer is None:
         return
     for v in frame.views:
-        x1, y1, x2, y2 = (int(c) for c in v.visible_xyxy)  # type: ignore[union-attr]
+        x1, y1, x2, y2 = (int(c) for c in np.asarray(v.visible_xyxy))
         if 1.0 - v.occlusion < cfg.reid_min_visibility or min(x2 - x1, y2 - y1) < cfg.reid_min_size:
             continue
         writer.add(f"{identity}_b{v.berry:02d}", index, frame.color[y1:y2, x1:x2])
