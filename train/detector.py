@@ -209,7 +209,7 @@ def train_step(run: Run, minibatches: list[tuple[torch.Tensor, torch.Tensor]]) -
     scale = run.info.world / run.spec.batch  # DDP averages over processes: x world
     for k, (images, targets) in enumerate(minibatches):
         last = k == len(minibatches) - 1
-        sync = contextlib.nullcontext()
+        sync: contextlib.AbstractContextManager = contextlib.nullcontext()
         if isinstance(run.net, DistributedDataParallel) and not last:
             sync = run.net.no_sync()
         with sync:
@@ -317,7 +317,7 @@ def save_state(run: Run, name: str) -> None:
     save_checkpoint(run.out / f"{name}.pt", checkpoint_state(run))
     header = WeightsHeader(seen=run.step * run.spec.batch)
     tmp = run.out / f".{name}.weights.tmp"
-    save_darknet_weights(run.eval_model, tmp, header=header)  # type: ignore[arg-type]
+    save_darknet_weights(run.eval_model, tmp, header=header)
     tmp.replace(run.out / f"{name}.weights")
 
 

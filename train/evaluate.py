@@ -189,7 +189,7 @@ def load_model_weights(model: nn.Module, path: Path) -> None:
         ema = state.get("ema") or {}
         model.load_state_dict(ema["module"] if ema else state["model"])
     else:
-        load_darknet_weights(model, path)  # type: ignore[arg-type]
+        load_darknet_weights(model, path)
 
 
 def eval_detector(config: EvalConfig) -> tuple[EvalResult, dict[str, Path]]:

@@ -61,9 +61,9 @@ def class_curve(
 ) -> ClassCurve:
     """Greedy matching of class ``cls`` over all images -> its PR curve and AP."""
     n_truth = int(sum(int((t.classes == cls).sum()) for t in truths))
-    records = []  # (score, image, det index)
+    records: list[tuple[float, int, int]] = []  # (score, image, det index)
     for k, d in enumerate(dets):
-        for i in np.nonzero(d.classes == cls)[0]:
+        for i in np.nonzero(d.classes == cls)[0].tolist():
             records.append((float(d.scores[i]), k, int(i)))
     records.sort(key=lambda r: -r[0])
     taken = [np.zeros(int((t.classes == cls).sum()), bool) for t in truths]
@@ -92,7 +92,9 @@ def coco_map(
     from pycocotools.coco import COCO
     from pycocotools.cocoeval import COCOeval
 
-    images, anns, results = [], [], []
+    images: list[dict] = []
+    anns: list[dict] = []
+    results: list[dict] = []
     for k, (d, t) in enumerate(zip(dets, truths, strict=True)):
         images.append({"id": k, "width": t.width, "height": t.height})
         for b, c in zip(t.boxes_xyxy, t.classes, strict=True):

@@ -83,7 +83,8 @@ class LrSchedule:
 
 def param_groups(model: nn.Module, decay: float) -> list[dict]:
     """Two SGD groups: convolution weights with darknet's decay, everything else without."""
-    decayed, plain = [], []
+    decayed: list[nn.Parameter] = []
+    plain: list[nn.Parameter] = []
     for module in model.modules():
         for name, p in module.named_parameters(recurse=False):
             if not p.requires_grad:

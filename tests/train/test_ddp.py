@@ -9,6 +9,7 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
+import pytest
 import torch
 
 from strawpick.models.cfg import load_cfg
@@ -19,6 +20,7 @@ from strawpick.train.detector import train_detector
 WORKER = Path(__file__).with_name("ddp_worker.py")
 
 
+@pytest.mark.slow
 def test_two_gloo_processes_equal_one_process(
     tmp_path: Path, make_cfg: Callable, make_data: Callable
 ) -> None:

@@ -37,6 +37,7 @@ def config(make_cfg: Callable[..., Path]) -> Callable[..., TrainConfig]:
     return build
 
 
+@pytest.mark.slow
 def test_overfits_four_images(tmp_path: Path, synthetic: Path, config: Callable) -> None:
     cfg = config(
         tmp_path,

@@ -6,6 +6,8 @@ import math
 from dataclasses import dataclass, replace
 
 import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from strawpick.train.box_deltas import box_iou_cxcywh, dx_box_iou
 from strawpick.train.yolo_loss import YoloLoss, pad_targets, yolo_layer_deltas
@@ -133,6 +135,34 @@ def test_iou_box_delta_is_darknet_jacobian_of_iou() -> None:
     auto = pred.grad[0]
     assert torch.allclose(g[0, :2], auto[:2], atol=1e-5)
     assert torch.allclose(g[0, 2:], 2 * auto[2:], atol=1e-5)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.floats(0.3, 0.7),
+    st.floats(0.3, 0.7),
+    st.floats(0.1, 0.5),
+    st.floats(0.1, 0.5),
+    st.floats(-0.15, 0.15),
+    st.floats(-0.15, 0.15),
+    st.floats(0.5, 1.5),
+    st.floats(0.5, 1.5),
+)
+def test_iou_delta_matches_autograd_on_overlapping_boxes(
+    x: float, y: float, w: float, h: float, dx: float, dy: float, sw: float, sh: float
+) -> None:
+    pred = torch.tensor([[x, y, w, h]], dtype=torch.float64, requires_grad=True)
+    truth = torch.tensor([[x + dx, y + dy, w * sw, h * sh]], dtype=torch.float64)
+    edges = torch.cat([pred[0, :2] - pred[0, 2:] / 2, pred[0, :2] + pred[0, 2:] / 2]).detach()
+    t_edges = torch.cat([truth[0, :2] - truth[0, 2:] / 2, truth[0, :2] + truth[0, 2:] / 2])
+    overlap = torch.minimum(edges[2:], t_edges[2:]) - torch.maximum(edges[:2], t_edges[:2])
+    if torch.isclose(edges, t_edges, atol=1e-6).any() or (overlap < 1e-3).any():
+        return  # IoU is not differentiable where edges coincide (or flat without overlap)
+    box_iou_cxcywh(pred, truth).sum().backward()
+    assert pred.grad is not None
+    g = dx_box_iou(pred.detach(), truth, "iou")[0]
+    assert torch.allclose(g[:2], pred.grad[0, :2], atol=1e-9)
+    assert torch.allclose(g[2:], 2 * pred.grad[0, 2:], atol=1e-9)
 
 
 def test_ciou_and_mse_deltas_point_at_the_truth() -> None:
