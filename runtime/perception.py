@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 from types import MappingProxyType
 from typing import Protocol
 
@@ -201,3 +202,20 @@ class PerceptionLoop:
         return Snapshot(
             timestamp, berries, target, stale, obstacles, MappingProxyType(dict(latency))
         )
+
+
+def perception_from_bundle(
+    folder: str | Path, camera: Camera, camera_to_arm: np.ndarray, clock: object = None
+) -> PerceptionLoop:
+    """The loop of a verified deployment bundle (:func:`strawpick.runtime.bundle.load_bundle`)
+    on ``camera``, with ``camera_to_arm`` (4, 4) in place of the bundle's calibration.
+
+    ``clock`` is accepted for the simulated episode runner's call and not used: frames carry
+    their own timestamps, and the loop's compute time is not added to a simulated clock.
+    """
+    from dataclasses import replace
+
+    from strawpick.runtime.bundle import load_bundle, perception_loop
+
+    bundle = replace(load_bundle(folder), camera_to_arm=np.asarray(camera_to_arm, np.float64))
+    return perception_loop(bundle, camera)

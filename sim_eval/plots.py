@@ -143,7 +143,7 @@ def write_figures(
         plot_obstacles(report, out / "success_vs_obstacles.png"),
         plot_accuracy(records, out / "positional_accuracy.png"),
     ]
-    judged = [r for r in records if r.get("outcome") and r.get("trajectory")]
+    judged = [r for r in records if r.get("outcome") and len(r.get("trajectory") or ()) >= 2]
     preferred = [r for r in judged if r["method"] == "hybrid"] or judged
     chosen = [r for r in preferred if r["outcome"]["success"]][: n_trajectories - 1]
     chosen += [r for r in preferred if not r["outcome"]["success"]][:1]

@@ -126,12 +126,17 @@ def accuracy(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     return out
 
 
+def _method(record: Mapping[str, Any]) -> str:
+    """The method of a record; a crashed episode's record holds it in its task."""
+    return str(record.get("method") or record.get("task", {}).get("method"))
+
+
 def build_report(records: Sequence[Mapping[str, Any]], meta: Mapping[str, Any]) -> dict[str, Any]:
     """The whole report as JSON-ready data, methods in the order of ``meta['methods']``."""
-    methods = list(meta.get("methods") or sorted({r["method"] for r in records}))
+    methods = list(meta.get("methods") or sorted({_method(r) for r in records}))
     per: dict[str, Any] = {}
     for m in methods:
-        rec = sorted((r for r in records if r["method"] == m), key=lambda r: r["id"])
+        rec = sorted((r for r in records if _method(r) == m), key=lambda r: r["id"])
         per[m] = {
             "episodes": len(rec),
             "crashed": sum(1 for r in rec if r.get("outcome") is None),
