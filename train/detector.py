@@ -16,6 +16,7 @@ from __future__ import annotations
 import contextlib
 import math
 import time
+from collections.abc import Iterator
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -90,6 +91,7 @@ class Run:
     metrics: dict[str, float] = field(default_factory=dict)
     history: list[dict[str, float]] = field(default_factory=list)
     log: RunLog | None = None
+    batches: Iterator[tuple[torch.Tensor, torch.Tensor]] | None = None  # the run's loader
 
     @property
     def eval_model(self) -> nn.Module:
@@ -233,8 +235,12 @@ def train_one_epoch(run: Run, stop_after: int | None = None) -> None:
     spe = run.spec.steps_per_epoch()
     epoch = run.step // spe
     stop = min((epoch + 1) * spe, run.max_steps)
-    sampler = StepBatchSampler(run.spec, run.step, stop, run.net_wh, run.max_steps, run.random)
-    batches = iter(step_loader(run.train_tds, sampler, run.config.workers))
+    if run.batches is None:  # one loader for the whole run: the workers start once
+        sampler = StepBatchSampler(
+            run.spec, run.step, run.max_steps, run.net_wh, run.max_steps, run.random
+        )
+        run.batches = iter(step_loader(run.train_tds, sampler, run.config.workers))
+    batches = run.batches
     run.model.train()
     while run.step < stop:
         t0 = time.perf_counter()

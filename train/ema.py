@@ -26,6 +26,7 @@ class ModelEMA:
         self.decay = decay
         self.tau = tau
         self.updates = 0
+        self._averaged = {name for name, _ in self.module.named_parameters()}
 
     def current_decay(self) -> float:
         return self.decay * (1 - math.exp(-self.updates / self.tau))
@@ -38,7 +39,7 @@ class ModelEMA:
         source = model.state_dict()
         for name, value in self.module.state_dict().items():
             new = source[name].detach()
-            if value.dtype.is_floating_point and name in dict(self.module.named_parameters()):
+            if value.dtype.is_floating_point and name in self._averaged:
                 value.mul_(d).add_(new.to(value.dtype), alpha=1 - d)
             else:
                 value.copy_(new)
