@@ -36,7 +36,8 @@ control:
   detach_down: 0.03
   approach_below: 0.08
   gripper_timeout: 3.0
-  waypoint_threshold: 0.005   # hybrid_plus
+  waypoint_threshold: 0.002   # hybrid_plus: the drag target B
+  waypoint_timeout: 2.0
   max_repush: 2
   repush_drop: 0.02
   predict_window: 6

@@ -85,7 +85,8 @@ class ControlConfig:
     approach_below: float = spec(0.08, unit="m", lo=0.0, hi=0.3, help="pre-approach under P0")
     gripper_timeout: float = spec(3.0, unit="s", lo=0.1, hi=30.0, help="fingers must settle")
     # hybrid_plus only
-    waypoint_threshold: float = spec(0.005, unit="m", lo=0.0005, hi=0.05, help="closed-loop drag")
+    waypoint_threshold: float = spec(0.002, unit="m", lo=0.0005, hi=0.05, help="closed-loop drag")
+    waypoint_timeout: float = spec(2.0, unit="s", lo=0.1, hi=30.0, help="then keep the last B")
     max_repush: int = spec(2, lo=0, hi=10, help="bottom re-checks after stage 1")
     repush_drop: float = spec(0.02, unit="m", lo=0.0, hi=0.1, help="under P0 before a re-push")
     predict_window: int = spec(6, lo=2, hi=50, help="snapshots used for motion prediction")

@@ -16,8 +16,8 @@
 ``hybrid_plus`` answers the paper's own failure analysis (Table 2, Section 3.2): after stage 1
 it re-checks the bottom layer and pushes again when an obstacle has moved in (failure 4, "one
 push"); it servos to a constant-velocity prediction of the target over the perception latency
-(failure 3, "latency"); and it reaches each drag-push point closed loop, relative to the
-target's newest position (failure 8, "inaccurate drag").
+(failure 3, "latency"); it servos the drag (A -> B) to a target re-planned from the newest
+obstacles and plans with the obstacles' extents (failure 8, "inaccurate drag").
 """
 
 from __future__ import annotations
@@ -167,7 +167,7 @@ class Hybrid(Policy):
 
 
 class HybridPlus(Hybrid):
-    """hybrid + bottom re-check and re-push, motion prediction, closed-loop drag-push."""
+    """hybrid + bottom re-check and re-push, motion prediction, closed-loop drag."""
 
     name = "hybrid_plus"
 
@@ -195,27 +195,31 @@ class HybridPlus(Hybrid):
             self.push_and_open(ctx, plan)
 
     def run_round(self, ctx: PickContext, rnd: DragPush, view: View, z_done: float) -> SensorWatch:
-        """Each of A, B, C, D reached closed loop, re-planned every period from the newest
-        obstacles around the round's starting target (the target itself moves with the
-        gripper during the drag, so it cannot be the reference). When the newest look needs
-        no round any more, the last planned point is kept."""
+        """The drag closed loop: A open loop (a vertical move); B servoed to the drag target
+        re-planned every period from the newest obstacles around the round's starting target
+        (the target itself moves with the gripper during the drag, so it cannot be the
+        reference; when the newest look needs no drag any more, the last B is kept); then C
+        above the B actually reached and D on the centre line, open loop. Re-planning C and D
+        as well chased obstacles that the gripper itself was pushing, so only B is closed."""
+        c = ctx.cfg.control
         target0, tip_z0 = view.target, float(rnd.A[2])
-        last = dict(zip("ABCD", rnd.points(), strict=True))
-        watch = SensorWatch()
-        for label in "ABCD":
-            ctx.motion.solve(ctx.clip_z(last[label]), label)  # refuse before moving
+        for p in rnd.points():
+            ctx.motion.solve(ctx.clip_z(p), "check")  # refuse before moving
+        watch = ctx.motion.move_to(ctx.clip_z(rnd.A), "A")
+        last = {"B": rnd.B}
 
-            def goal(label: str = label) -> np.ndarray:
-                newest = self.replan(ctx, rnd.layer, target0, ctx.eyes.look(), tip_z0, z_done)
-                if newest is not None:
-                    last[label] = dict(zip("ABCD", newest.points(), strict=True))[label]
-                return ctx.clip_z(last[label])
+        def goal_b() -> np.ndarray:
+            newest = self.replan(ctx, rnd.layer, target0, ctx.eyes.look(), tip_z0, z_done)
+            if newest is not None:
+                last["B"] = newest.B
+            return ctx.clip_z(last["B"])
 
-            # a short drag (a few mm) must not count as reached before it starts
-            segment = float(np.linalg.norm(last[label] - ctx.motion.tip()))
-            threshold = min(ctx.cfg.control.waypoint_threshold, max(5e-4, 0.2 * segment))
-            watch = watch.merge(ctx.motion.servo(goal, threshold, label))
-        return watch
+        # a short drag (a few mm) must not count as reached before it starts
+        threshold = min(c.waypoint_threshold, max(5e-4, 0.1 * float(np.hypot(*rnd.drag))))
+        watch = watch.merge(ctx.motion.servo(goal_b, threshold, "B", c.waypoint_timeout))
+        tip = ctx.motion.tip()
+        cp = ctx.clip_z(np.array([tip[0], tip[1], rnd.C[2]]))
+        return watch.merge(ctx.motion.move_through([cp, ctx.clip_z(rnd.D)], ["C", "D"]))
 
     def replan(
         self, ctx: PickContext, layer: str, target: Box3D, view: View, tip_z: float, z_done: float

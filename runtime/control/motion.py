@@ -141,9 +141,19 @@ class Motion:
             watch = watch.merge(self.move_to(p, label))
         return watch
 
-    def servo(self, goal: Callable[[], np.ndarray], threshold: float, label: str) -> SensorWatch:
+    def servo(
+        self,
+        goal: Callable[[], np.ndarray],
+        threshold: float,
+        label: str,
+        give_up_after: float | None = None,
+    ) -> SensorWatch:
         """Closed loop (paper Fig. 7): ask ``goal`` for the newest desired tip position each
-        period and command proportional joint speeds until the error is below ``threshold``."""
+        period and command proportional joint speeds until the error is below ``threshold``.
+
+        With ``give_up_after`` [s] a servo that has not settled by then stops and returns
+        (event ``servo_gave_up``); otherwise ``servo_timeout`` raises :class:`MotionTimeout`.
+        """
         watch = SensorWatch()
         t0 = self.clock.now()
         zero = np.zeros(3)
@@ -167,6 +177,10 @@ class Motion:
             previous = qd
             self.log.add("command", stage=self.stage, op="servo", label=label, goal=p, qd=qd)
             self.poll(watch)
+            if give_up_after is not None and self.clock.now() - t0 > give_up_after:
+                self.arm.command_velocity(zero)
+                self.log.event(self.stage, "servo_gave_up", label=label, goal=p, error=err)
+                break
             if self.clock.now() - t0 > self.control.servo_timeout:
                 self.arm.command_velocity(zero)
                 self.log.event(self.stage, "timeout", label=label, goal=p, error=err)

@@ -378,14 +378,14 @@ def test_harvest_picks_every_reachable_ripe_berry_once():
     assert world.moves[-2][2] == pytest.approx(PickingConfig().home[2])
 
 
-def test_hybrid_plus_reaches_each_drag_push_point_closed_loop():
+def test_hybrid_plus_servos_the_drag_closed_loop():
     obstacles = [berry(-0.020, 0.005, 0.185), berry(-0.018, -0.012, 0.192)]
     world = World(TARGET, obstacles)
     r = run(world, "hybrid_plus")
     assert r.outcome == "picked", r.reason
     (rnd, *_) = [p for p in r.plans if p["stage"] == "stage2"]
-    servo_labels = {c["label"] for c in r.log.records if c.get("op") == "servo_done"}
-    assert set("ABCD") <= servo_labels
+    servo_labels = {c["label"] for c in r.log.records if c.get("op") in ("servo", "servo_done")}
+    assert "B" in servo_labels and not {"A", "C", "D"} & servo_labels
     # re-planned as the obstacles move, but never cut short by the settling threshold
     reach = max(np.hypot(*(p[:2] - np.array(rnd["A"][:2]))) for p in world.trace)
     assert reach > 0.8 * np.hypot(*rnd["drag"])
