@@ -216,6 +216,36 @@ def _bce(logits: Tensor, target: Tensor) -> Tensor:
     return torch.nn.functional.binary_cross_entropy_with_logits(logits, target, reduction="none")
 
 
+def _no_object_rule(
+    pred: Tensor, cls: Tensor, obj: Tensor, truths: Tensor, valid: Tensor, head: HeadLike
+) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+    """Rule 1 -> obj delta (B, A, H, W), ignored mask, best IoU with any truth, its truth slot."""
+    bsz, n_a, h, w, _ = pred.shape
+    iou = box_iou_cxcywh(pred.reshape(bsz, -1, 1, 4), truths[:, None, :, 1:5])  # (B, AHW, T)
+    iou = torch.where(valid[:, None, :], iou, torch.zeros_like(iou))
+    best_t = iou.argmax(-1)  # the first maximum, as darknet's strict ">"
+    best_iou = iou.gather(-1, best_t[..., None])[..., 0].reshape(bsz, n_a, h, w)
+    class_match = (cls > 0.25).any(-1)  # darknet's compare_yolo_class
+    best_match = torch.where(class_match, best_iou, torch.zeros_like(best_iou))
+    ignored = best_match > head.ignore_thresh
+    obj_delta = torch.where(ignored, 0.0, head.obj_normalizer * (0 - obj))
+    return obj_delta, ignored, best_iou, best_t.reshape(bsz, n_a, h, w)
+
+
+def _class_rule(
+    cls: Tensor, pos: Tensor, cells: tuple[Tensor, ...], classes: Tensor, eps: float
+) -> tuple[Tensor, Tensor]:
+    """darknet's ``delta_yolo_class`` at the positive cells -> (cls delta, cls target).
+
+    Every class of a truth assigned to a cell gets ``y1 - p``, the others ``y0 - p`` (the
+    union darknet's first-call / later-call branches produce), label-smoothed by ``eps``."""
+    assigned = torch.zeros_like(cls, dtype=torch.bool)
+    assigned[(*cells, classes)] = True
+    y1, y0 = 1.0 * (1 - eps) + 0.5 * eps, 0.5 * eps
+    target = torch.where(assigned, y1, y0)
+    return torch.where(pos[..., None], target - cls, torch.zeros_like(cls)), target
+
+
 def yolo_layer_deltas(
     raw: Tensor,
     head: HeadLike,
@@ -240,58 +270,31 @@ def yolo_layer_deltas(
     obj = torch.sigmoid(raw[:, :, 4])  # (B, A, H, W)
     cls = torch.sigmoid(raw[:, :, 5:]).permute(0, 1, 3, 4, 2)  # (B, A, H, W, C)
     pred = _pred_boxes(raw, xy, anchors[mask], *net_wh)  # (B, A, H, W, 4)
-
-    # rule 1: no-object delta, ignore region, truth_thresh positives
-    iou = box_iou_cxcywh(pred.reshape(bsz, -1, 1, 4), truths[:, None, :, 1:5])  # (B, AHW, T)
-    iou = torch.where(valid[:, None, :], iou, torch.zeros_like(iou))
-    best_t = iou.argmax(-1)
-    best_iou = iou.gather(-1, best_t[..., None])[..., 0].reshape(bsz, n_a, h, w)
-    best_t = best_t.reshape(bsz, n_a, h, w)
-    class_match = (cls > 0.25).any(-1)
-    best_match = torch.where(class_match, best_iou, torch.zeros_like(best_iou))
-    obj_delta = head.obj_normalizer * (0 - obj)
-    ignored = best_match > head.ignore_thresh
-    obj_delta = torch.where(ignored, torch.zeros_like(obj_delta), obj_delta)
-    tb, ta, tj, ti = torch.nonzero(best_iou > head.truth_thresh, as_tuple=True)
+    obj_delta, ignored, best_iou, best_t = _no_object_rule(pred, cls, obj, truths, valid, head)
 
     # rule 2: responsible anchors (truth_thresh positives first, as darknet's loops run)
+    tb, ta, tj, ti = torch.nonzero(best_iou > head.truth_thresh, as_tuple=True)
     pb, pt, pn, pa, pj, pi = truth_assignments(head, truths, valid, (h, w), net_wh)
-    b = torch.cat([tb, pb])
-    t = torch.cat([best_t[tb, ta, tj, ti], pt])
-    a = torch.cat([ta, pa])
+    b, a, j, i = torch.cat([tb, pb]), torch.cat([ta, pa]), torch.cat([tj, pj]), torch.cat([ti, pi])
     n = torch.cat([mask[ta], pn])
-    j = torch.cat([tj, pj])
-    i = torch.cat([ti, pi])
-    truth = truths[b, t]  # (P, 5)
+    truth = truths[b, torch.cat([best_t[tb, ta, tj, ti], pt])]  # (P, 5)
 
     # rule 3: box, objectness and class deltas of the responsible predictions
-    raw_cells = raw.permute(0, 1, 3, 4, 2)[b, a, j, i]  # (P, 5 + C)
-    xy_cells = xy.permute(0, 1, 3, 4, 2)[b, a, j, i]
-    pred_cells = pred[b, a, j, i]
+    xy_cells = xy.permute(0, 1, 3, 4, 2)[b, a, j, i]  # (P, 2)
+    pred_cells = pred[b, a, j, i]  # (P, 4)
+    raw_wh = raw[:, :, 2:4].permute(0, 1, 3, 4, 2)[b, a, j, i]
     d_box = box_deltas(
-        head,
-        raw_cells[:, 2:4],
-        xy_cells,
-        pred_cells,
-        truth[:, 1:5],
-        anchors[n],
-        (i, j),
-        (h, w),
-        net_wh,
+        head, raw_wh, xy_cells, pred_cells, truth[:, 1:5], anchors[n], (i, j), (h, w), net_wh
     )
     box_delta = torch.zeros(bsz, n_a, h, w, 4, device=raw.device)
     box_delta.index_put_((b, a, j, i), d_box, accumulate=True)
     pos = torch.zeros(bsz, n_a, h, w, dtype=torch.bool, device=raw.device)
     pos[b, a, j, i] = True
     obj_delta = torch.where(pos, head.obj_normalizer * (1 - obj), obj_delta)
-    assigned = torch.zeros_like(cls, dtype=torch.bool)
-    assigned[b, a, j, i, truth[:, 0].long()] = True
-    eps = head.label_smooth_eps
-    y1, y0 = 1.0 * (1 - eps) + 0.5 * eps, 0.5 * eps
-    cls_target = torch.where(assigned, y1, y0)
-    cls_delta = torch.where(pos[..., None], cls_target - cls, torch.zeros_like(cls))
-    if scale_cls:
-        cls_delta = cls_delta * head.cls_normalizer
+    cls_delta, cls_target = _class_rule(
+        cls, pos, (b, a, j, i), truth[:, 0].long(), head.label_smooth_eps
+    )
+    cls_scale = head.cls_normalizer if scale_cls else 1.0
 
     # rule 4: average the accumulated box deltas over the classes of the cell
     if head.iou_thresh < 1.0:
@@ -299,19 +302,15 @@ def yolo_layer_deltas(
         divide = (obj_delta != 0) & (n_cls > 0)
         box_delta = box_delta / torch.where(divide, n_cls, 1)[..., None]
 
-    delta = (
-        torch.cat([box_delta, obj_delta[..., None], cls_delta], -1)
-        .permute(0, 1, 4, 2, 3)
-        .contiguous()
-    )
-    values = _loss_values(head, raw, pred_cells, truth, xy_cells, (i, j), (h, w), net_wh, n)
+    delta = torch.cat([box_delta, obj_delta[..., None], cls_scale * cls_delta], -1)
+    box_value = _loss_values(head, raw, pred_cells, truth, xy_cells, (i, j), (h, w), net_wh, n)
     obj_weight = torch.where(pos | ~ignored, head.obj_normalizer, 0.0)
     obj_value = (obj_weight * _bce(raw[:, :, 4], pos.float())).sum()
     cls_logits = raw[:, :, 5:].permute(0, 1, 3, 4, 2)
-    cls_value = (_bce(cls_logits, cls_target) * pos[..., None]).sum()
-    if scale_cls:
-        cls_value = cls_value * head.cls_normalizer
-    return LayerDeltas(delta, values, obj_value, cls_value, int(len(pb)))
+    cls_value = cls_scale * (_bce(cls_logits, cls_target) * pos[..., None]).sum()
+    return LayerDeltas(
+        delta.permute(0, 1, 4, 2, 3).contiguous(), box_value, obj_value, cls_value, len(pb)
+    )
 
 
 def _loss_values(
