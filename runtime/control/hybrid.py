@@ -189,8 +189,10 @@ class HybridPlus(Hybrid):
             ctx.record_plan(plan)
             ctx.motion.close()
             assert plan.P0 is not None
-            # down first, under P0, so the closed fingers come at the obstacle from the side
+            # straight down, then out along the entrance (the push path backwards) under P0,
+            # so the closed fingers come at the obstacle from the side again
             drop = np.array([0.0, 0.0, ctx.cfg.control.repush_drop])
+            ctx.motion.move_to(ctx.clip_z(ctx.motion.tip() - drop), "repush_down")
             ctx.motion.move_to(ctx.clip_z(plan.P0 - drop), "repush_below")
             self.push_and_open(ctx, plan)
 
