@@ -38,7 +38,7 @@ def ten_berry_world(seed: int) -> World:
 
 def bare(world: World, seconds: float) -> float:
     m, d = world.model, mujoco.MjData(world.model)
-    d.qpos[:] = world.data.qpos
+    mujoco.mj_copyData(d, m, world.data)  # the settled scene, arm holding its home pose
     n = int(seconds / m.opt.timestep)
     t0 = time.perf_counter()
     for _ in range(n):

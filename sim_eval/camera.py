@@ -129,10 +129,18 @@ class SimCamera:
 def sensor_depth(
     depth: np.ndarray, color: np.ndarray, cfg: CameraConfig, rng: np.random.Generator
 ) -> np.ndarray:
-    """Ideal depth (H, W) metres -> D435-like depth: noise sigma = depth_noise * z^2, holes
-    (0) at depth jumps and on dark pixels, 0 outside [min_depth, max_depth]."""
-    z = depth.astype(np.float32)
-    out = z + rng.standard_normal(z.shape, dtype=np.float32) * (cfg.depth_noise * z * z)
+    """Ideal depth (H, W) metres -> D435-like depth: noise sigma = depth_noise * z^2 (constant
+    over noise_block x noise_block cells), holes (0) at depth jumps and on dark pixels, 0
+    outside [min_depth, max_depth]."""
+    z = np.asarray(depth, dtype=np.float32)
+    # the stereo matcher's errors are correlated over a few pixels: draw the noise on a coarse
+    # grid of noise_block-pixel cells (also 16x fewer draws) and repeat it per cell
+    k = cfg.noise_block
+    h, w = z.shape
+    coarse = rng.standard_normal((-(-h // k), -(-w // k)), dtype=np.float32)
+    out = np.repeat(np.repeat(coarse, k, axis=0), k, axis=1)[:h, :w]
+    out *= cfg.depth_noise * z * z
+    out += z
     jump = np.zeros(z.shape, bool)
     dx = np.abs(np.diff(z, axis=1)) > cfg.edge_jump
     dy = np.abs(np.diff(z, axis=0)) > cfg.edge_jump
@@ -140,13 +148,13 @@ def sensor_depth(
     jump[:, :-1] |= dx
     jump[1:, :] |= dy
     jump[:-1, :] |= dy
-    luminance = color.astype(np.float32) @ np.array([0.299, 0.587, 0.114], np.float32) / 255
-    holes = jump & (rng.random(z.shape, dtype=np.float32) < cfg.edge_hole_p)
-    holes |= (luminance < cfg.dark_level) & (
-        rng.random(z.shape, dtype=np.float32) < cfg.dark_hole_p
-    )
-    holes |= (z < cfg.min_depth) | (z > cfg.max_depth)
-    out[holes] = 0.0
+    dark = cv2.cvtColor(np.ascontiguousarray(color), cv2.COLOR_RGB2GRAY) < cfg.dark_level * 255
+    # random draws only where a hole may appear (cheaper than a full-frame draw)
+    for candidates, p in ((jump, cfg.edge_hole_p), (dark, cfg.dark_hole_p)):
+        v, u = np.nonzero(candidates)
+        drop = rng.random(len(v), dtype=np.float32) < p
+        out[v[drop], u[drop]] = 0.0
+    out[(z < cfg.min_depth) | (z > cfg.max_depth)] = 0.0
     return out
 
 

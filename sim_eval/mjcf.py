@@ -36,12 +36,27 @@ class PhysicsConfig:
     timestep: float = 0.004
     peduncle_radius: float = 0.0012
     segment_length: float = 0.03
-    max_segments: int = 3
-    peduncle_stiffness: float = 4e-4  # N m / rad per ball joint
-    peduncle_damping: float = 3e-4  # N m s / rad per ball joint
+    max_segments: int = 2
+    #: "hinge2" (two hinges about x and y per segment: no twist, which a berry's swing does not
+    #: need, and a third fewer dofs) or "ball"
+    peduncle_joint: str = "hinge2"
+    peduncle_stiffness: float = 4e-4  # N m / rad per joint
+    peduncle_damping: float = 3e-4  # N m s / rad per joint
     peduncle_armature: float = 1e-7
     truss_stiffness: float = 0.3
     truss_damping: float = 0.01
+
+    def __post_init__(self) -> None:
+        if self.peduncle_joint not in ("hinge2", "ball"):
+            raise ValueError(
+                f"PhysicsConfig.peduncle_joint: expected 'hinge2' or 'ball', got "
+                f"{self.peduncle_joint!r}"
+            )
+        if not 1 <= self.max_segments <= 10 or self.timestep <= 0:
+            raise ValueError(
+                f"PhysicsConfig: max_segments {self.max_segments} must be 1..10 and timestep "
+                f"{self.timestep} positive"
+            )
 
 
 def _f(values: np.ndarray | tuple | list) -> str:
@@ -69,7 +84,7 @@ def berry_vertices(berry: BerrySpec, rings: int = 10, around: int = 16) -> np.nd
 
 
 def peduncle_segments(berry: BerrySpec, phys: PhysicsConfig) -> int:
-    return int(np.clip(np.ceil(berry.peduncle_length / phys.segment_length), 2, phys.max_segments))
+    return int(np.clip(np.ceil(berry.peduncle_length / phys.segment_length), 1, phys.max_segments))
 
 
 def _berry_assets(scn: Scenario) -> list[str]:
@@ -83,23 +98,32 @@ def _berry_assets(scn: Scenario) -> list[str]:
 
 
 def _peduncle(b: BerrySpec, anchor: np.ndarray, phys: PhysicsConfig) -> str:
-    """The chain of capsules from the truss to the calyx, nested bodies with ball joints."""
+    """The chain of capsules from the truss to the calyx, nested bodies with bending joints."""
     n = peduncle_segments(b, phys)
     seg = b.peduncle_length / n
-    joint = (
-        f'type="ball" stiffness="{phys.peduncle_stiffness}" damping='
-        f'"{phys.peduncle_damping}" armature="{phys.peduncle_armature}"'
+    props = (
+        f'stiffness="{phys.peduncle_stiffness}" damping="{phys.peduncle_damping}" '
+        f'armature="{phys.peduncle_armature}"'
     )
+
+    def joints(name: str) -> str:
+        if phys.peduncle_joint == "ball":
+            return f'<joint name="{name}" type="ball" {props}/>'
+        return (
+            f'<joint name="{name}" type="hinge" axis="1 0 0" {props}/>'
+            f'<joint name="{name}_y" type="hinge" axis="0 1 0" {props}/>'
+        )
+
     geom = (
         f'type="capsule" size="{phys.peduncle_radius}" fromto="0 0 0 0 0 {-seg:.6g}" '
         f'rgba="0.35 0.55 0.2 1" density="900" {STEM}'
     )
     head = f'<body name="ped{b.id}_0" pos="{_f(b.attach - anchor)}">'
-    xml = head + f'<joint name="ped{b.id}_0" {joint}/><geom name="ped{b.id}_0" {geom}/>'
+    xml = head + joints(f"ped{b.id}_0") + f'<geom name="ped{b.id}_0" {geom}/>'
     for k in range(1, n):
         xml += (
-            f'<body name="ped{b.id}_{k}" pos="0 0 {-seg:.6g}"><joint name="ped{b.id}_{k}" '
-            f'{joint}/><geom name="ped{b.id}_{k}" {geom}/>'
+            f'<body name="ped{b.id}_{k}" pos="0 0 {-seg:.6g}">{joints(f"ped{b.id}_{k}")}'
+            f'<geom name="ped{b.id}_{k}" {geom}/>'
         )
     return xml + "</body>" * n
 

@@ -75,9 +75,10 @@ class CameraConfig:
 
     position / look_at: arm frame [m]; the optical frame is x right, y down, z forward with the
     image's up along +z of the arm frame. Depth noise sigma = depth_noise * z^2 (1.5 mm at
-    0.3 m by default, the paper's 1-2 mm); pixels at depth jumps above ``edge_jump`` lose their
-    depth with probability ``edge_hole_p``, dark pixels (luminance below ``dark_level``) with
-    ``dark_hole_p``; depth outside [min_depth, max_depth] is 0.
+    0.3 m by default, the paper's 1-2 mm), correlated over ``noise_block`` pixels; pixels at
+    depth jumps above ``edge_jump`` lose their depth with probability ``edge_hole_p``, dark
+    pixels (luminance below ``dark_level``) with ``dark_hole_p``; depth outside [min_depth,
+    max_depth] is 0.
     """
 
     width: int = spec(640, lo=16, hi=4096)
@@ -87,6 +88,7 @@ class CameraConfig:
     position: Vec3 = (0.0, 0.0, 0.25)
     look_at: Vec3 = (0.0, 0.32, 0.33)
     depth_noise: float = spec(0.0167, unit="1/m", lo=0.0, hi=1.0)
+    noise_block: int = spec(4, unit="px", lo=1, hi=64, help="depth noise correlation cell")
     edge_jump: float = spec(0.02, unit="m", lo=0.0, hi=1.0)
     edge_hole_p: float = spec(0.5, lo=0.0, hi=1.0)
     dark_level: float = spec(0.06, lo=0.0, hi=1.0)
