@@ -9,6 +9,9 @@
    swing-robust defaults (and each of their parts) on swing sequences with occlusions and
    missed detections.
 
+Times are the thread's CPU time per frame (``time.thread_time``), not wall time: on a machine
+shared with other jobs the wall time measures the other jobs.
+
     OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_tracker.py [--frames 2000] [--seeds 6]
 """
 
@@ -75,21 +78,27 @@ def ripe_sequence(n_berries: int, n_frames: int, seed: int) -> list[SwingFrame]:
 
 
 def frame_times(step: Callable[[SwingFrame], None], frames: Sequence[SwingFrame]) -> np.ndarray:
-    """(T,) seconds per frame of ``step``."""
+    """(T,) seconds per frame of ``step``: this thread's CPU time, so that other processes on
+    a shared machine do not count (BLAS runs single-threaded, in this thread)."""
     out = np.empty(len(frames))
     for i, f in enumerate(frames):
-        t0 = time.perf_counter()
+        t0 = time.thread_time()
         step(f)
-        out[i] = time.perf_counter() - t0
+        out[i] = time.thread_time() - t0
     return out
 
 
-def deep_sort_times(frames: Sequence[SwingFrame]) -> np.ndarray:
+def deep_sort_times(
+    frames: Sequence[SwingFrame], gallery_sizes: list[int] | None = None
+) -> np.ndarray:
+    """CPU seconds per frame; ``gallery_sizes`` collects the features held after each frame."""
     tracker = Tracker(TrackerConfig())
 
     def step(f: SwingFrame) -> None:
         tracker.predict()
         tracker.update(f.detections, f.features)
+        if gallery_sizes is not None:
+            gallery_sizes.append(sum(g.size for g in tracker.metric.galleries.values()))
 
     return frame_times(step, frames)
 
@@ -105,7 +114,7 @@ def sort_times(frames: Sequence[SwingFrame]) -> np.ndarray:
 
 
 def bench_speed(n_frames: int) -> None:
-    print("1. time per frame (median ms; embeddings precomputed)")
+    print("1. time per frame (median CPU ms of this thread; embeddings precomputed)")
     print(f"{'berries':>8} {'deep_sort':>10} {'sort':>8} {'ratio':>7}")
     for n in (5, 10, 20, 40):
         frames = ripe_sequence(n, n_frames, seed=n)
@@ -117,7 +126,8 @@ def bench_speed(n_frames: int) -> None:
 def bench_growth(n_frames: int, window: int = 250) -> None:
     print(f"\n2. growth over {n_frames} frames at 40 berries (mean ms per {window}-frame window)")
     frames = ripe_sequence(40, n_frames, seed=40)
-    ds = deep_sort_times(frames) * 1e3
+    sizes: list[int] = []
+    ds = deep_sort_times(frames, sizes) * 1e3
     so = sort_times(frames) * 1e3
     k = n_frames // window
     ds_w = ds[: k * window].reshape(k, window).mean(axis=1)
@@ -127,6 +137,9 @@ def bench_growth(n_frames: int, window: int = 250) -> None:
     print(
         f"  last / first window: deep_sort {ds_w[-1] / ds_w[0]:.2f}, sort {so_w[-1] / so_w[0]:.2f}"
     )
+    marks = [window - 1, n_frames // 2 - 1, n_frames - 1]
+    held = ", ".join(f"frame {m + 1}: {sizes[m]}" for m in marks)
+    print(f"  gallery features held (budget 100 per track): {held}")
 
 
 def bench_swing(n_seeds: int, n_frames: int = 400) -> None:
@@ -172,7 +185,8 @@ def main() -> None:
     set_runtime_threads(1)
     bench_speed(min(args.frames, 500))
     bench_growth(args.frames)
-    bench_swing(args.seeds)
+    if args.seeds:
+        bench_swing(args.seeds)
 
 
 if __name__ == "__main__":

@@ -183,7 +183,8 @@ def train_reid(cfg: ReidTrainConfig) -> ReidTrainResult:
     out.mkdir(parents=True, exist_ok=True)
     save_yaml(cfg, out / "config.yaml")
     last, best = out / "last.pt", out / "best.pt"
-    start, best_map, history = 1, -1.0, []
+    start, best_map = 1, -1.0
+    history: list[dict[str, float]] = []
     if cfg.resume and last.exists():
         start, best_map, history = _resume(last, model, classifier, optimizer, names)
     log_csv = _CsvLog(out / "metrics.csv", after_epoch=start - 1)

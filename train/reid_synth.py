@@ -34,7 +34,9 @@ class BerryLook:
 
 
 def random_look(rng: np.random.Generator) -> BerryLook:
-    hsv = np.uint8([[[rng.uniform(0, 12), rng.uniform(150, 255), rng.uniform(120, 245)]]])
+    hsv = np.array(
+        [[[rng.uniform(0, 12), rng.uniform(150, 255), rng.uniform(120, 245)]]], dtype=np.uint8
+    )
     body = cv2.cvtColor(hsv, cv2.COLOR_HSV2RGB)[0, 0]
     seed = rng.choice([(230, 200, 60), (240, 230, 150), (150, 110, 40), (250, 250, 210)])
     return BerryLook(
@@ -91,9 +93,13 @@ def draw_crop(look: BerryLook, rng: np.random.Generator, size: int = 96) -> np.n
         tip = (int(cx - np.cos(a) * look.calyx_size * h), int(top - np.sin(a) * 0.3 * h + 4))
         cv2.line(canvas, (int(cx), int(top + 2)), tip, (40, 140, 40), max(1, size // 40))
     angle = rng.uniform(-15, 15)
-    m = cv2.getRotationMatrix2D((size / 2, size / 2), angle, rng.uniform(0.85, 1.1))
+    m = np.asarray(
+        cv2.getRotationMatrix2D((size / 2, size / 2), angle, rng.uniform(0.85, 1.1)), np.float64
+    )
     m[:, 2] += rng.uniform(-0.06, 0.06, size=2) * size
-    canvas = cv2.warpAffine(canvas, m, (size, size), borderMode=cv2.BORDER_REFLECT)
+    canvas = np.asarray(
+        cv2.warpAffine(canvas, m, (size, size), borderMode=cv2.BORDER_REFLECT), np.uint8
+    )
     if rng.random() < 0.2:  # a leaf in front
         c = (int(rng.uniform(0, size)), int(rng.uniform(0, size)))
         axes = (int(size * rng.uniform(0.1, 0.25)), int(size * rng.uniform(0.05, 0.12)))

@@ -99,7 +99,7 @@ class NearestNeighborDistanceMetric:
             return cost
         rows = range(len(targets)) if candidates is None else np.flatnonzero(candidates.any(1))
         for row in rows:
-            gallery = self.galleries.get(targets[row])
+            gallery = self.galleries.get(targets[int(row)])
             if gallery is None or gallery.size == 0:
                 continue
             if candidates is None:
