@@ -75,25 +75,28 @@ def test_velocity_command_is_held_then_stopped() -> None:
     assert not arm.is_moving()
 
 
-def test_closed_gripper_pushes_an_obstacle_and_leaves_another_truss_alone() -> None:
+def test_closed_gripper_pushes_an_obstacle_its_truss_follows_another_truss_stays() -> None:
     obstacle = S.Placement(0.0, 0.31, 0.34, truss=0)
+    sibling = S.Placement(0.06, 0.31, 0.34, truss=0)
     other = S.Placement(-0.09, 0.31, 0.34, truss=1)
-    world, arm, gripper, clock = _rig(S.custom([obstacle, other]))
+    world, arm, gripper, clock = _rig(S.custom([obstacle, sibling, other]))
     assert gripper.state().opening_radius == 0.0
     level = world.berry_center(0) + np.array([0.0, 0.0, 0.015])  # the closed cone at its centre
-    _go(arm, clock, level + np.array([0.05, 0.0, -0.10]))
-    _go(arm, clock, level + np.array([0.05, 0.0, 0.0]))
-    before = {b: world.berry_center(b) for b in (0, 1)}
-    arm.move_joints(inverse(arm.cfg, level + np.array([-0.01, 0.0, 0.0]), arm.joints().q), 0.3)
-    touched, moved, other = False, 0.0, 0.0
-    while arm.is_moving():
+    _go(arm, clock, level + np.array([0.0, -0.05, -0.10]))
+    _go(arm, clock, level + np.array([0.0, -0.05, 0.0]))
+    before = {b: world.berry_center(b) for b in (0, 1, 2)}
+    arm.move_joints(inverse(arm.cfg, level + np.array([0.0, 0.01, 0.0]), arm.joints().q), 0.3)
+    touched, moved, berry_contact = False, np.zeros(3), False
+    while arm.is_moving():  # push away from the camera, across the row
         clock.sleep(0.01)
         touched |= "gripper" in world.contacts(0)
-        moved = max(moved, float(np.linalg.norm(world.berry_center(0) - before[0])))
-        other = max(other, float(np.linalg.norm(world.berry_center(1) - before[1])))
-    assert touched
-    assert moved > 0.015  # pushed aside
-    assert other < 5e-4  # a berry on another truss stays put
+        berry_contact |= "berry1" in world.contacts(0)
+        now = [float(np.linalg.norm(world.berry_center(b) - before[b])) for b in (0, 1, 2)]
+        moved = np.maximum(moved, now)
+    assert touched and not berry_contact
+    assert moved[0] > 0.015  # pushed aside
+    assert moved[1] > 0.001  # the truss carries the push to its other berry
+    assert moved[2] < 5e-4  # a berry on another truss stays put
     assert not world.is_cut(0)
 
 
