@@ -132,9 +132,25 @@ class ScenarioConfig:
     target_top_z: tuple[float, float] = spec((0.33, 0.36), unit="m", lo=0.0, hi=2.0)
     swing_speed: float = spec(0.15, unit="m/s", lo=0.0, hi=2.0, help="swing kind: initial")
     view_from: Vec3 = (0.0, 0.0, 0.25)
+    bottom_gap: tuple[float, float] = spec(
+        (0.003, 0.045), unit="m", lo=0.0, hi=0.08, help="bottom obstacle's top below the target"
+    )
+    top_gap: tuple[float, float] = spec(
+        (0.005, 0.035), unit="m", lo=0.0, hi=0.04, help="top obstacle's bottom above the target"
+    )
+    central_gap: tuple[float, float] = spec(
+        (0.001, 0.035), unit="m", lo=0.0, hi=0.1, help="central obstacle beyond contact"
+    )
+    radial: tuple[float, float] = spec(
+        (0.0, 1.0), lo=0.0, hi=1.0, help="bottom/top obstacle distance, fraction of layer radius"
+    )
 
     def __post_init__(self) -> None:
         check_range(self)
+        for name in ("bottom_gap", "top_gap", "central_gap", "radial", "target_top_z"):
+            lo, hi = getattr(self, name)
+            if lo > hi:
+                raise ValueError(f"ScenarioConfig.{name}: range {lo} .. {hi} is reversed")
         if self.layer_counts is not None and (
             len(self.layer_counts) != 3 or min(self.layer_counts) < 0 or max(self.layer_counts) > 6
         ):
@@ -240,22 +256,24 @@ def _obstacle(draw: _Draw, target: BerrySpec, layer: str) -> BerrySpec | None:
         looks = _berry_looks(rng, cls)
         length, width = looks[0], looks[1]
         if layer == "bottom":
-            top_z = t_bottom - rng.uniform(0.003, 0.045)
-            top_z = max(top_z, t_bottom - 0.075 + length / 2)
-            dist = rng.uniform(0.0, 2 * cfg.r_gri)
+            top_z = t_bottom - rng.uniform(*cfg.bottom_gap)
+            top_z = max(top_z, t_bottom - 0.075 + length / 2)  # centre inside the 80 mm layer
+            dist = rng.uniform(cfg.radial[0] * 2 * cfg.r_gri, cfg.radial[1] * 2 * cfg.r_gri)
             angle = rng.uniform(-np.pi, np.pi)
         elif layer == "central":
             center_z = target.top[2] - target.length / 2 + rng.uniform(-0.4, 0.4) * target.length
             top_z = center_z + length / 2
             contact = (target.width + width) / 2
             touching = rng.random() < cfg.p_touching
-            slack = max(0.001, 2 * cfg.r_gri - contact)
-            dist = contact + (0.0005 if touching else rng.uniform(0.001, slack))
+            lo = cfg.central_gap[0]
+            slack = max(lo, min(cfg.central_gap[1], 2 * cfg.r_gri - contact))
+            dist = contact + (0.0005 if touching else rng.uniform(lo, slack))
             hidden = rng.random() < cfg.p_hidden
             angle = view_angle + rng.uniform(-0.3, 0.3) if hidden else rng.uniform(-np.pi, np.pi)
         else:
-            top_z = target.top[2] + rng.uniform(0.005, 0.035) + length
-            dist = rng.uniform(0.01, 3 * cfg.r_gri)
+            top_z = target.top[2] + rng.uniform(*cfg.top_gap) + length
+            r_top = 3 * cfg.r_gri
+            dist = rng.uniform(max(0.01, cfg.radial[0] * r_top), cfg.radial[1] * r_top)
             angle = rng.uniform(-np.pi, np.pi)
         xy = t_xy + dist * np.array([np.cos(angle), np.sin(angle)])
         berry = draw.add(cls, xy, top_z, layer, truss, looks)

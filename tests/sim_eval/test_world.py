@@ -150,3 +150,19 @@ def test_wind_impulse_and_shaking_platform_move_the_berries() -> None:
             moved[name] = max(moved[name], float(np.linalg.norm(world.berry_center(0) - start)))
     assert moved["calm"] < 5e-4
     assert moved["windy"] > 0.005 and moved["shaken"] > 0.003
+
+
+def test_configurable_distances() -> None:
+    cfg = S.ScenarioConfig(
+        layer_counts=(2, 0, 2), radial=(0.0, 0.2), bottom_gap=(0.02, 0.02), n_background=0
+    )
+    scn = S.generate("cluster", 4, cfg)
+    target = scn.berries[0]
+    for b in scn.berries[1:]:
+        if b.layer == "bottom":
+            assert _horizontal(b, target) <= 0.2 * 2 * R_GRI + 1e-9
+            assert b.top[2] == pytest.approx(target.top[2] - target.length - 0.02)
+        elif b.layer == "top":
+            assert _horizontal(b, target) <= max(0.01, 0.2 * 3 * R_GRI) + 1e-9
+    with pytest.raises(ValueError, match="radial"):
+        S.ScenarioConfig(radial=(0.8, 0.2))
