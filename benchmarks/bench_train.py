@@ -5,7 +5,8 @@
    images with ~25 boxes each, after warm-up steps; 416 is the baseline of the ratio.
 2. The training data loader (the cfg's augmentation: HSV, flip, jitter, mosaic) with the
    default workers (TrainConfig.workers) on synthetic 640 x 480 field-like images, measured
-   alone, as images/s beside the 416 step rate; goal: loader >= 2 x step rate.
+   alone (after warm-up, over 10x the steps so prefetching does not flatter it), as images/s
+   beside the 416 step rate; goal: loader >= 2 x step rate.
 
     OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_train.py [--steps 5] [--minibatch 4]
 
@@ -135,7 +136,7 @@ def main() -> None:
     workers = TrainConfig.__dataclass_fields__["workers"].default
     with tempfile.TemporaryDirectory() as tmp:
         ds = write_field_images(Path(tmp) / "data", args.images, np.random.default_rng(0))
-        lr = loader_rate(ds, 416, args.minibatch, 3 * args.steps, workers)
+        lr = loader_rate(ds, 416, args.minibatch, 10 * args.steps, workers)
     print(f"data loader at 416 (augmentation + mosaic, {workers} workers): {lr:6.2f} images/s")
     ratio = lr / rates[416]
     verdict = "ok" if ratio >= 2 else "BELOW GOAL"
