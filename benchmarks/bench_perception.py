@@ -219,7 +219,7 @@ def main() -> None:
             rows.append(r)
             non_det = r["describe"] + r["track"] + r["localise"]
             print(
-                f"{model:<24} {n:>3} {1 / r['total']:>6.1f} {r['detect'] * 1e3:>8.1f} "
+                f"{label:<36} {n:>3} {1 / r['total']:>6.1f} {r['detect'] * 1e3:>8.1f} "
                 f"{r['describe'] * 1e3:>9.2f} {r['track'] * 1e3:>7.2f} "
                 f"{r['localise'] * 1e3:>9.2f} {non_det / r['detect']:>10.1%}"
             )

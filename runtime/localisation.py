@@ -22,10 +22,10 @@ berry, which lies in its centre plane). ``centre_behind_surface = 0`` is the pap
 reading: corners de-projected at the mean depth, box centred there; it places off-axis berries
 up to (2r/3)/z of their lateral offset too close to the optical axis.
 
-Everything is vectorised over boxes: the frame (or the region that holds all boxes) is
-converted to HSV once, colour and depth masks are built once, and per-box pixel counts and
-depth sums come from summed-area tables (four look-ups per box), so the cost hardly depends on
-the number of berries.
+Everything is vectorised over boxes: the pixels of all boxes are gathered into one strip,
+converted to HSV and thresholded in one call each, and per-box pixel counts and depth sums are
+differences of one cumulative sum, so the cost follows the berries' pixel area (about 50k
+pixels for 30 berries) rather than the frame's.
 """
 
 from __future__ import annotations
@@ -118,14 +118,23 @@ def colour_masks(
     return red // 255, green // 255
 
 
-def _box_sums(table: np.ndarray, r: np.ndarray) -> np.ndarray:
-    """Summed-area table (H+1, W+1) and (N, 4) [u0, v0, u1, v1) -> (N,) sums."""
-    return (
-        table[r[:, 3], r[:, 2]]
-        - table[r[:, 1], r[:, 2]]
-        - table[r[:, 3], r[:, 0]]
-        + table[r[:, 1], r[:, 0]]
-    )
+def box_pixel_indices(r: np.ndarray, width: int) -> tuple[np.ndarray, np.ndarray]:
+    """(N, 4) [u0, v0, u1, v1) -> flat pixel indices of every box, concatenated, and (N,)
+    pixel counts per box (boxes may overlap: shared pixels appear once per box)."""
+    counts = (r[:, 2] - r[:, 0]) * (r[:, 3] - r[:, 1])
+    parts = [
+        (np.arange(v0, v1)[:, None] * width + np.arange(u0, u1)[None, :]).ravel()
+        for u0, v0, u1, v1 in r
+    ]
+    flat = np.concatenate(parts) if parts else np.zeros(0, np.int64)
+    return flat, counts
+
+
+def _segment_sums(values: np.ndarray, counts: np.ndarray) -> np.ndarray:
+    """Sums of consecutive segments of ``values`` of lengths ``counts`` (0-length -> 0)."""
+    ends = np.cumsum(counts)
+    cumulative = np.concatenate([[0.0], np.cumsum(values, dtype=np.float64)])
+    return cumulative[ends] - cumulative[ends - counts]
 
 
 def mean_depths(
@@ -139,30 +148,27 @@ def mean_depths(
 
     color_rgb: (H, W, 3) uint8. depth_m: (H, W) metres. boxes_xyxy: (N, 4) pixels. ripe: (N,)
     bool (red mask for True, green for False).
+
+    Only the pixels inside boxes are touched: they are gathered into one (1, M, 3) strip, which
+    is converted to HSV and thresholded in one call each, and per-box sums are differences of
+    one cumulative sum, so the cost grows with the berries' pixel area, not with the frame.
     """
     n = len(boxes_xyxy)
     h, w = depth_m.shape
-    r = pixel_ranges(boxes_xyxy, w, h)
     if n == 0:
         return np.zeros(0), np.zeros(0, np.int64), np.zeros(0, bool)
-    # Work only on the region that holds every box (few berries -> small region).
-    u0, v0, u1, v1 = r[:, 0].min(), r[:, 1].min(), r[:, 2].max(), r[:, 3].max()
-    local = r - np.array([u0, v0, u0, v0])
-    red, green = colour_masks(color_rgb[v0:v1, u0:u1], config)
-    d = depth_m[v0:v1, u0:u1]
+    r = pixel_ranges(boxes_xyxy, w, h)
+    flat, counts = box_pixel_indices(r, w)
+    strip = np.ascontiguousarray(color_rgb.reshape(-1, 3)[flat].reshape(1, -1, 3))
+    red, green = colour_masks(strip, config)
+    pixel_ripe = np.repeat(ripe, counts)
+    kept = np.where(pixel_ripe, red[0], green[0]).astype(bool)
+    d = depth_m.reshape(-1)[flat].astype(np.float64)
     with np.errstate(invalid="ignore"):
-        valid = (d >= config.min_depth) & (d <= config.max_depth)  # NaN compares False
-    d = np.where(valid, d, 0.0).astype(np.float64)
-    count = np.zeros(n, np.float64)
-    total = np.zeros(n, np.float64)
-    for mask, rows in ((red, ripe), (green, ~ripe)):
-        if not rows.any():
-            continue
-        kept = mask.astype(bool) & valid
-        count[rows] = _box_sums(cv2.integral(kept.astype(np.uint8)), local[rows])
-        total[rows] = _box_sums(cv2.integral(np.where(kept, d, 0.0)), local[rows])
-    area = (r[:, 2] - r[:, 0]) * (r[:, 3] - r[:, 1])
-    ok = (count >= config.min_pixels) & (count >= config.min_fraction * area) & (count > 0)
+        kept &= (d >= config.min_depth) & (d <= config.max_depth)  # NaN compares False
+    count = _segment_sums(kept, counts)
+    total = _segment_sums(np.where(kept, d, 0.0), counts)
+    ok = (count >= config.min_pixels) & (count >= config.min_fraction * counts) & (count > 0)
     mean = np.where(ok, total / np.maximum(count, 1.0), np.nan)
     return mean, count.astype(np.int64), ok
 
