@@ -80,3 +80,32 @@ def test_ema_follows_the_weights() -> None:
     other = ModelEMA(model)
     other.load_state_dict(state)
     assert other.updates == 1 and torch.equal(other.module[0].weight, ema.module[0].weight)
+
+
+def test_multiscale_sizes_follow_darknet() -> None:
+    from strawpick.train.data import network_size
+
+    base = (416, 416)
+    assert network_size(base, 5, 1000, 0, 0.0) == base  # random=0: fixed
+    largest = (608, 608)  # round(1.4 * 416 / 32 + 1) * 32
+    assert network_size(base, 0, 1000, 0, 1.0) == largest  # the first 10 steps
+    assert network_size(base, 950, 1000, 0, 1.0) == largest  # the last 100 steps
+    sizes = {network_size(base, s, 10**6, 0, 1.0) for s in range(10, 2000)}
+    assert len(sizes) > 4 and all(w == h and w % 32 == 0 and 320 <= w <= 608 for w, h in sizes)
+    assert network_size(base, 10, 10**6, 0, 1.0) == network_size(base, 19, 10**6, 0, 1.0)
+
+
+def test_step_stream_is_a_permutation_per_epoch_split_over_processes() -> None:
+    from strawpick.train.data import StepBatchSampler, StreamSpec, step_images
+
+    spec = StreamSpec(n_images=10, batch=4, subdivisions=2, seed=7)
+    stream = [i for s in range(5) for i, _ in step_images(spec, s)]  # 20 = two epochs
+    assert sorted(stream[:10]) == list(range(10)) and sorted(stream[10:]) == list(range(10))
+    assert stream[:10] != stream[10:]
+    one = list(StepBatchSampler(spec, 0, 3, (64, 64), 3, 0.0))
+    parts = [
+        list(StepBatchSampler(StreamSpec(10, 4, 2, 2, r, 7), 0, 3, (64, 64), 3, 0.0))
+        for r in range(2)
+    ]
+    assert one[0::2] == parts[0] and one[1::2] == parts[1]  # mini-batch k goes to process k % 2
+    assert list(StepBatchSampler(spec, 1, 3, (64, 64), 3, 0.0)) == one[2:]  # resume at step 1
