@@ -130,9 +130,10 @@ def setup(config: TrainConfig) -> Run:
     build.seed_everything(config.seed)
     cfg, model, n_classes = build.load_network(config.cfg)
     train_ds, valid_ds, data_hash = build.load_data(config, n_classes)
-    out = resolve_out(config.out)
-    if not config.resume and (out / "last.pt").exists():
-        raise ConfigError(f"{out}/last.pt exists: pass --resume to continue it or another --out")
+    if not config.resume and (Path(config.out) / "last.pt").exists():
+        raise ConfigError(
+            f"{config.out}/last.pt exists: pass --resume to continue it or another --out"
+        )
     net_wh = (config.width or cfg.net.width, config.height or cfg.net.height)
     batch = config.batch or cfg.net.batch
     spec = StreamSpec(
@@ -153,6 +154,7 @@ def setup(config: TrainConfig) -> Run:
             if isinstance(m, nn.BatchNorm2d):
                 m.momentum = config.bn_momentum
     model.to(info.device)
+    out = resolve_out(config.out)  # created only once every input has been checked
     ddp = info.world > 1
     net: nn.Module = DistributedDataParallel(model) if ddp else model
     amp = config.amp and info.device.type == "cuda"

@@ -157,3 +157,4 @@ def test_config_errors_name_the_field(tmp_path: Path, synthetic: Path, config: C
     bad = config(tmp_path, synthetic, net={"subdivisions": 3}, max_batches=1)
     with pytest.raises(ValueError, match="subdivisions=3"):
         train_detector(bad)
+    assert not bad.out.exists()  # nothing written for a run that could not start
