@@ -103,10 +103,9 @@ def identities_from_tracks(
         t = Tracker(tracker)
         for index, image in enumerate(video_frames(video)):
             detections = detector.detect(image)
-            if descriptor is not None and len(detections):
+            features = None  # no appearance: the tracker's motion-only cascade
+            if descriptor is not None:
                 features = descriptor.features(image, detections.boxes_xyxy)
-            else:  # no appearance: association by the Kalman gate, IoU and recovery
-                features = np.zeros((len(detections), 1), np.float32)
             t.predict()
             outputs = t.update(detections, features)
             if index % stride:

@@ -110,11 +110,11 @@ def summarize(accumulators: Mapping[str, mm.MOTAccumulator]) -> dict[str, dict[s
 
 
 def run_tracker(
-    frames: Iterable[tuple[Detections, np.ndarray]],
+    frames: Iterable[tuple[Detections, np.ndarray | None]],
     config: TrackerConfig | None = None,
     max_time_since_update: int = 0,
 ) -> list[FrameBoxes]:
-    """Track a sequence of ``(detections, features (N, D))`` frames -> hypotheses per frame.
+    """Track a sequence of ``(detections, features (N, D) or None)`` frames -> hypotheses.
 
     A track is reported in the frames it was matched (and up to ``max_time_since_update``
     frames after, at its predicted box).
@@ -210,11 +210,11 @@ def sequence_detections(
 
 def sequence_features(
     seq_dir: Path, info: SeqInfo, detections: Sequence[Detections], descriptor: Path | None
-) -> list[np.ndarray]:
+) -> list[np.ndarray | None]:
     """Per frame (N, D) appearance features: the ONNX descriptor on the frame's crops, or, with
-    no descriptor, zeros (no appearance: association by the Kalman gate, IoU and recovery)."""
+    no descriptor, None (the tracker's motion-only cascade)."""
     if descriptor is None:
-        return [np.zeros((len(d), 1), np.float32) for d in detections]
+        return [None] * len(detections)
     from strawpick.runtime.descriptor import OnnxDescriptor
 
     model = OnnxDescriptor(descriptor)

@@ -115,21 +115,27 @@ class Tracker:
         for i, track in enumerate(self.tracks):
             track.set_predicted(means[i], covs[i])
 
-    def update(self, detections: Detections, features: np.ndarray) -> list[TrackOutput]:
+    def update(
+        self, detections: Detections, features: np.ndarray | None = None
+    ) -> list[TrackOutput]:
         """Associate this frame's detections and return the tracks matched in it.
 
         detections: the detector's output for the frame (every class; the tracker keeps its own).
-        features: (N, D) appearance features, row i for detection i (normalised here).
+        features: (N, D) appearance features, row i for detection i (normalised here), or None
+        to track without appearance: the cascade then ranks the gated pairings by their
+        Mahalanobis distance (deep_sort's cost with lambda = 1) and no gallery is kept.
         """
-        features = np.asarray(features, dtype=np.float64)
-        if features.ndim != 2 or len(features) != len(detections):
-            raise ValueError(
-                f"Tracker.update: features {features.shape} must be (N, D) with "
-                f"N = {len(detections)} detections"
-            )
+        feats: np.ndarray | None = None
         keep = self._valid_indices(detections)
+        if features is not None:
+            features = np.asarray(features, dtype=np.float64)
+            if features.ndim != 2 or len(features) != len(detections):
+                raise ValueError(
+                    f"Tracker.update: features {features.shape} must be (N, D) with "
+                    f"N = {len(detections)} detections"
+                )
+            feats = normalize_rows(features[keep]).astype(np.float32)
         boxes = detections.boxes_xyxy[keep].astype(np.float64)
-        feats = normalize_rows(features[keep]).astype(np.float32)
         xyah = xyxy_to_xyah(boxes)
         with limit_blas_threads(self.config.blas_threads):
             matches, unmatched_tracks, unmatched_dets = self._match(boxes, xyah, feats)
@@ -137,7 +143,8 @@ class Tracker:
             for k in unmatched_tracks:
                 self.tracks[k].mark_missed()
             for d in unmatched_dets:
-                self._initiate(xyah[d], feats[d], detections, int(keep[d]))
+                feature = None if feats is None else feats[d]
+                self._initiate(xyah[d], feature, detections, int(keep[d]))
             self.tracks = [t for t in self.tracks if not t.is_deleted()]
             self._fit_galleries()
         return self.outputs()
@@ -174,7 +181,7 @@ class Tracker:
         self,
         matches: list[tuple[int, int]],
         xyah: np.ndarray,
-        feats: np.ndarray,
+        feats: np.ndarray | None,
         scores: np.ndarray,
         keep: np.ndarray,
     ) -> None:
@@ -187,8 +194,9 @@ class Tracker:
             (k, d) for k, d in matches if not (reupdate and self.tracks[k].time_since_update > 1)
         ]
         for k, d in single:
+            feature = None if feats is None else feats[d]
             self.tracks[k].update(
-                self.kf, xyah[d], feats[d], float(scores[keep[d]]), int(keep[d]), True
+                self.kf, xyah[d], feature, float(scores[keep[d]]), int(keep[d]), True
             )
         if not batch:
             return
@@ -197,23 +205,30 @@ class Tracker:
         covs = np.stack([self.tracks[k].covariance for k in ks])
         means, covs = self.kf.update_batch(means, covs, xyah[ds])
         for i, (k, d) in enumerate(batch):
+            feature = None if feats is None else feats[d]
             self.tracks[k].set_updated(
-                means[i], covs[i], xyah[d], feats[d], float(scores[keep[d]]), int(keep[d])
+                means[i], covs[i], xyah[d], feature, float(scores[keep[d]]), int(keep[d])
             )
 
     def _match(
-        self, boxes: np.ndarray, xyah: np.ndarray, feats: np.ndarray
+        self, boxes: np.ndarray, xyah: np.ndarray, feats: np.ndarray | None
     ) -> tuple[list[tuple[int, int]], list[int], list[int]]:
         c = self.config
         n_tracks = len(self.tracks)
+        # the cascade's cost: cosine distance to the gallery, or without appearance the
+        # Mahalanobis distance scaled so that the gate's edge costs 1
+        max_cascade_cost = c.max_cosine_distance if feats is not None else 1.0
         if n_tracks and len(boxes):
             # every matrix once per frame; the cascade levels and stages index into them
             means = np.stack([t.mean for t in self.tracks])
             covs = np.stack([t.covariance for t in self.tracks])
             gating = self.kf.gating_distance_batch(means, covs, xyah)  # (T, N)
-            appearance = self.metric.distance(
-                feats, [t.track_id for t in self.tracks], gating <= c.gating_threshold
-            )
+            if feats is None:
+                appearance = gating / c.gating_threshold
+            else:
+                appearance = self.metric.distance(
+                    feats, [t.track_id for t in self.tracks], gating <= c.gating_threshold
+                )
         else:
             gating = appearance = np.zeros((n_tracks, len(boxes)))
 
@@ -241,7 +256,7 @@ class Tracker:
         unconfirmed = [i for i, t in enumerate(self.tracks) if not t.is_confirmed()]
         matches_a, unmatched_a, unmatched_dets = linear_assignment.matching_cascade(
             gated_metric,
-            c.max_cosine_distance,
+            max_cascade_cost,
             c.max_age,
             self.tracks,
             confirmed,
@@ -266,7 +281,7 @@ class Tracker:
         return matches_a + matches_b + matches_c, unmatched, unmatched_dets
 
     def _initiate(
-        self, xyah: np.ndarray, feature: np.ndarray, detections: Detections, index: int
+        self, xyah: np.ndarray, feature: np.ndarray | None, detections: Detections, index: int
     ) -> None:
         mean, cov = self.kf.initiate(xyah)
         self.tracks.append(
@@ -295,5 +310,7 @@ class Tracker:
             targets += [track.track_id] * len(track.features)
             track.features = []
         active = [t.track_id for t in self.tracks if t.is_confirmed()]
+        if not features and not self.metric.galleries:
+            return  # no appearance (or nothing new, nothing held)
         dim = features[0].shape[0] if features else 0
         self.metric.partial_fit(np.reshape(features, (len(features), dim)), targets, active)

@@ -23,10 +23,10 @@ def sequences():
     return [generate_swing_sequence(SWING, np.random.default_rng(seed)) for seed in (0, 1)]
 
 
-def evaluate(sequences, config):
+def evaluate(sequences, config, features=lambda f: f.features):
     accs = {}
     for k, frames in enumerate(sequences):
-        hyp = run_tracker(((f.detections, f.features) for f in frames), config)
+        hyp = run_tracker(((f.detections, features(f)) for f in frames), config)
         accs[f"seq{k}"] = accumulate(ripe_visible_truth(frames), hyp)
     return summarize(accs)["OVERALL"]
 
@@ -50,3 +50,13 @@ def test_robust_motion_model_beats_deep_sort_noise_on_swing(sequences):
     default = evaluate(sequences, TrackerConfig.deep_sort())
     assert robust["ID_switches"] < 0.5 * default["ID_switches"]
     assert robust["IDF1"] > default["IDF1"]
+
+
+def test_without_appearance_the_motion_cascade_keeps_identities(sequences):
+    # features=None ranks gated pairings by Mahalanobis distance; constant features would
+    # make every gated pairing cost 0 (ones) or never match in the cascade (zeros)
+    motion = evaluate(sequences, TrackerConfig(), lambda f: None)
+    ones = evaluate(sequences, TrackerConfig(), lambda f: np.ones((len(f.detections), 1)))
+    zeros = evaluate(sequences, TrackerConfig(), lambda f: np.zeros((len(f.detections), 1)))
+    assert motion["IDF1"] >= 0.85
+    assert motion["IDF1"] > max(ones["IDF1"], zeros["IDF1"])
