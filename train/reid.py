@@ -67,6 +67,10 @@ class ReidTrainConfig:
 
     def __post_init__(self) -> None:
         check_range(self)
+        if not (self.device == "cpu" or self.device.startswith(("cuda", "mps"))):
+            raise ValueError(
+                f"ReidTrainConfig.device: expected cpu, cuda or cuda:N, got {self.device!r}"
+            )
 
 
 @dataclass(frozen=True)
@@ -160,6 +164,8 @@ def _train_epoch(
 def train_reid(cfg: ReidTrainConfig) -> ReidTrainResult:
     """Train the descriptor; see the module docstring for what is written under ``cfg.out``."""
     torch.manual_seed(cfg.seed)
+    if cfg.device.startswith("cuda") and not torch.cuda.is_available():
+        raise ValueError(f"device {cfg.device!r}: this torch sees no CUDA device")
     device = torch.device(cfg.device)
     splits = _load_splits(cfg)
     train_set = splits["train"]

@@ -120,3 +120,11 @@ def test_cli_trains_and_reports(identities, tmp_path, capsys):
     assert "rank-1" in capsys.readouterr().out
     assert load_descriptor(tmp_path / "r" / "best.pt").config.input_hw == (32, 16)
     assert cli.main(["train", "reid", "--data", str(tmp_path / "none")]) == 2
+
+
+def test_unknown_or_missing_device_is_refused(identities, tmp_path):
+    with pytest.raises(ValueError, match="device"):
+        ReidTrainConfig(data=tmp_path, device="gpu0")
+    if not torch.cuda.is_available():
+        with pytest.raises(ValueError, match="no CUDA device"):
+            train_reid(config(identities.root, tmp_path, device="cuda"))
