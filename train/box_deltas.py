@@ -72,8 +72,8 @@ def iou_intersection(a: Tensor, b: Tensor) -> Tensor:
     return torch.where((iw < 0) | (ih < 0), torch.zeros_like(iw), iw * ih)
 
 
-def _where(cond: Tensor, a: Tensor | float, b: Tensor | float) -> Tensor:
-    return torch.where(cond, torch.as_tensor(a, dtype=torch.float32, device=cond.device), b)
+def _where(cond: Tensor, a: Tensor | float, b: Tensor) -> Tensor:
+    return torch.where(cond, a, b)
 
 
 def dx_box_iou(pred: Tensor, truth: Tensor, kind: str) -> Tensor:
