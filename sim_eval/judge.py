@@ -92,12 +92,14 @@ class BerryTruth:
 class Look:
     """One perception snapshot matched to ground truth. target_error: metres between the
     believed and the true target bottom centre (None when the target was not in it);
-    detected: ids of the ground-truth berries it contained."""
+    detected: ids of the ground-truth berries it contained; inside: ids of the berries that were
+    inside the gripper at that moment (the camera cannot see those)."""
 
     t: float
     target_error: float | None
     target_stale: bool
     detected: tuple[int, ...]
+    inside: tuple[int, ...] = ()  # berries inside the gripper then (hidden from the camera)
 
 
 @dataclass(frozen=True)
@@ -138,7 +140,10 @@ class Trace:
     def from_json(data: Mapping[str, Any]) -> Trace:
         d = dict(data)
         d["berries"] = tuple(BerryTruth(**b) for b in d["berries"])
-        d["looks"] = tuple(Look(**{**x, "detected": tuple(x["detected"])}) for x in d["looks"])
+        d["looks"] = tuple(
+            Look(**{**x, "detected": tuple(x["detected"]), "inside": tuple(x.get("inside", ()))})
+            for x in d["looks"]
+        )
         d["checkpoints"] = tuple(
             Checkpoint(**{**c, "captured": tuple(c["captured"]), "in_layer": tuple(c["in_layer"])})
             for c in d["checkpoints"]
@@ -232,8 +237,8 @@ def stage_reason(
 
     A captured obstacle b (the first one) decides, in this order: never in any look ->
     undetected (5); stage 1 and b was not in the bottom layer at the start but is now ->
-    one push (4); seen at first but missing from the last look before the checkpoint ->
-    disconnected detection (7); too close to the target or a dense layer -> difficult (1);
+    one push (4); seen at first but missing from the last look before it entered the gripper
+    -> disconnected detection (7); too close to the target or a dense layer -> difficult (1);
     otherwise in stage 1 difficult (1), in stages 2-3 inaccurate drag (8).
     A target that did not enter decides: stage 1 and moving faster than ``latency_speed`` ->
     latency (3); it rose with the gripper -> pushed up (2); it moved and the last look had it
@@ -267,8 +272,9 @@ def _captured_reason(trace: Trace, stage: str, cp: Checkpoint, cfg: JudgeConfig)
         return "undetected", detail
     if stage == "stage1" and b is not None and b.layer != "bottom" and b_id in cp.in_layer:
         return "one_push", detail + " (moved into the bottom layer)"
-    if seen and b_id not in seen[-1].detected:
-        return "disconnected", detail + " (missing from the last look)"
+    outside = [lk for lk in seen if b_id not in lk.inside]
+    if outside and b_id not in outside[-1].detected:
+        return "disconnected", detail + " (missing from the last look before it was captured)"
     layer = STAGE_LAYER[stage]
     dense = obstacle_counts(trace)[layer] >= cfg.dense_count
     if b is not None and (b.distance_xy < cfg.close_distance or dense):

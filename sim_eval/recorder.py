@@ -176,12 +176,14 @@ class Recorder:
             error = float(np.linalg.norm(snap.target.box.bottom_center - true_bottom))
             if not snap.target_stale and self.first_look_center is None:
                 self.first_look_center = w.berry_center(self.target)
+        inside = tuple(b for b in w.berry_ids if not w.is_cut(b) and self.inside(b))
         self.looks.append(
             Look(
                 t=float(snap.timestamp),
                 target_error=error,
                 target_stale=bool(snap.target_stale),
                 detected=tuple(detected),
+                inside=inside,
             )
         )
 

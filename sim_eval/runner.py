@@ -107,12 +107,32 @@ def initial_visibility(world: Any) -> dict[int, float]:
     return {b.id: float(v) for b, v in zip(truth, vis, strict=True)}
 
 
+class FixedLatency:
+    """A PerceptionSource whose snapshots cost ``latency`` seconds of simulation time.
+
+    The ONNX loop's own compute time is wall time on whatever machine runs the evaluation;
+    charging a fixed latency instead keeps episodes deterministic and comparable across
+    machines (the oracle charges the same ``OracleConfig.latency``)."""
+
+    def __init__(self, source: Any, clock: Any, latency: float) -> None:
+        self._src, self._clock, self._latency = source, clock, latency
+
+    def snapshot(self) -> Any:
+        snap = self._src.snapshot()
+        if self._latency > 0:
+            self._clock.sleep(self._latency)
+        return snap
+
+    def set_target(self, track_id: int | None) -> None:
+        self._src.set_target(track_id)
+
+
 def _perception(
     task: Mapping[str, Any], suite: SuiteConfig, world: Any, robot: Robot, recorder: Recorder
 ) -> Any:
     rng = np.random.default_rng(int(task["noise_seed"]))
+    cam = world.cfg.camera
     if task["perception"] == "oracle":
-        cam = world.cfg.camera
         return OraclePerception(
             truth_fn(world, recorder),
             robot.clock,
@@ -123,7 +143,23 @@ def _perception(
         )
     from strawpick.runtime.perception import perception_from_bundle  # the ONNX loop
 
-    return perception_from_bundle(task["model"], robot.camera, robot.camera_to_arm, robot.clock)
+    loop = perception_from_bundle(task["model"], robot.camera, robot.camera_to_arm, robot.clock)
+    return FixedLatency(loop, robot.clock, suite.oracle.latency)
+
+
+def model_target(perception: Any, world: Any, target: int) -> int | None:
+    """The track id the model's tracker gave the scenario's target: the ripe, tracked berry of
+    a first look nearest the target's true centre (within the matching radius), else None."""
+    from strawpick.sim_eval.recorder import MATCH_RADIUS
+
+    snap = perception.snapshot()
+    truth = world.berry_center(target)
+    best, best_d = None, MATCH_RADIUS
+    for b in snap.berries:
+        d = float(np.linalg.norm(b.box.center - truth))
+        if b.cls == "ripe" and b.track_id is not None and d < best_d:
+            best, best_d = b.track_id, d
+    return best
 
 
 def p1_errors(world: Any, snap: Any, planner_offset: float) -> list[dict[str, Any]]:
@@ -155,12 +191,23 @@ def _detachment(world: Any, rec: Recorder, target: int) -> tuple[bool, bool, tup
     return world.is_cut(target), rec.inside(target), clamped
 
 
-def run_episode(task: Mapping[str, Any]) -> dict[str, Any]:
-    """Run and judge one episode; see the module docstring. Returns a JSON-ready record."""
-    from strawpick.runtime.control.state_machine import pick
+@dataclass
+class _Episode:
+    """The live objects of one episode."""
+
+    suite: SuiteConfig
+    world: Any
+    target: int
+    cfg: PickingConfig
+    rec: Recorder
+    robot: Robot
+    source: Any
+    perception: RecordingPerception
+
+
+def _setup(task: Mapping[str, Any]) -> _Episode:
     from strawpick.sim_eval.robot import SimArm, SimClock, SimGripper
 
-    wall = time.perf_counter()
     suite = from_mapping(SuiteConfig, task["suite"], source=f"task {task['id']}")
     world = _world(task, suite)
     target = int(world.scenario.target)
@@ -176,48 +223,66 @@ def run_episode(task: Mapping[str, Any]) -> dict[str, Any]:
         initial_visibility(world),
         max_time=world.time + suite.max_episode_s,
     )
-    clock = RecordingClock(SimClock(world), rec)
     camera = _LazyCamera(world, int(task["noise_seed"]))
     robot = Robot(
         SimArm(world),
         RecordingGripper(SimGripper(world), rec),
         camera,
-        clock,
+        RecordingClock(SimClock(world), rec),
         world.cfg.camera.camera_to_arm,
     )
     source = _perception(task, suite, world, robot, rec)
     perception = RecordingPerception(source, rec, camera, task.get("_frames"))
-    t0 = world.time
-    pick_info: dict[str, Any] = {}
+    return _Episode(suite, world, target, cfg, rec, robot, source, perception)
+
+
+def _pick(ep: _Episode, track_id: int | None) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    """Run the state machine; (the robot's account, its plans)."""
+    from strawpick.runtime.control.state_machine import pick
+
+    if track_id is None:
+        ep.rec.events.append("target_not_detected")
+        return {"outcome": "target_not_detected"}, []
     try:
-        result = pick(robot, perception, target, cfg)
-        pick_info = {
-            k: v
-            for k, v in result.to_dict().items()
-            if k in ("outcome", "stage", "reason", "rounds", "duration_s")
-        }
-        rec.events.extend([result.outcome, *(e["name"] for e in result.events)])
-        plans = result.plans
+        result = pick(ep.robot, ep.perception, track_id, ep.cfg)
     except EpisodeTimeout as exc:
-        rec.events.append("episode_timeout")
-        pick_info = {"outcome": "episode_timeout", "reason": str(exc)}
-        plans = []
+        ep.rec.events.append("episode_timeout")
+        return {"outcome": "episode_timeout", "reason": str(exc)}, []
+    ep.rec.events.extend([result.outcome, *(e["name"] for e in result.events)])
+    keep = ("outcome", "stage", "reason", "rounds", "duration_s")
+    return {k: v for k, v in result.to_dict().items() if k in keep}, result.plans
+
+
+def _target_p1_error(ep: _Episode, plans: list[dict[str, Any]]) -> float | None:
+    """|planned P1 - true tip| of the target from its stage-1 plan (P1,l raised back to P1)."""
+    stage1 = next((p for p in plans if p.get("stage") == "stage1"), None)
+    if stage1 is None or stage1.get("P1") is None:
+        return None
+    lift = ep.cfg.planner.low_offset if stage1.get("mode") in ("direct", "isolated") else 0.0
+    return float(np.linalg.norm(np.add(stage1["P1"], [0, 0, lift]) - ep.rec.start_tip))
+
+
+def run_episode(task: Mapping[str, Any]) -> dict[str, Any]:
+    """Run and judge one episode; see the module docstring. Returns a JSON-ready record."""
+    wall = time.perf_counter()
+    ep = _setup(task)
+    world, rec = ep.world, ep.rec
+    t0 = world.time
+    if task["perception"] == "oracle":
+        track_id: int | None = ep.target  # the oracle's tracker ids are the berry ids
+    else:
+        track_id = model_target(ep.perception, world, ep.target)
+    pick_info, plans = _pick(ep, track_id)
     t_end = world.time
     world.run(0.5)  # let a detached berry settle in the gripper (or fall)
-    cut, held, clamped = _detachment(world, rec, target)
-    calib = float(getattr(source, "calibration_error", 0.0))
+    cut, held, clamped = _detachment(world, rec, ep.target)
+    calib = float(getattr(ep.source, "calibration_error", 0.0))
     trace = rec.finish(cut, held, clamped, calib, t0, t_end)
-    outcome = judge(trace, suite.judge)
-    errors = p1_errors(world, perception.first, cfg.planner.offset_push)
-    stage1 = next((p for p in plans if p.get("stage") == "stage1"), None)
-    target_p1 = None
-    if stage1 is not None and stage1.get("P1") is not None:
-        lift = cfg.planner.low_offset if stage1.get("mode") in ("direct", "isolated") else 0.0
-        target_p1 = float(np.linalg.norm(np.add(stage1["P1"], [0, 0, lift]) - rec.start_tip))
+    outcome = judge(trace, ep.suite.judge)
     return {
         "schema": SCHEMA,
         "id": task["id"],
-        "suite": suite.name,
+        "suite": ep.suite.name,
         "method": task["method"],
         "perception": task["perception"],
         "index": task["index"],
@@ -226,8 +291,8 @@ def run_episode(task: Mapping[str, Any]) -> dict[str, Any]:
         "outcome": outcome.to_json(),
         "pick": pick_info,
         "trace": trace.to_json(),
-        "p1_errors": errors,
-        "target_p1_error": target_p1,
+        "p1_errors": p1_errors(world, ep.perception.first, ep.cfg.planner.offset_push),
+        "target_p1_error": _target_p1_error(ep, plans),
         "trajectory": rec.trajectory,
         "target_start": [float(v) for v in rec.start_tip],
         "error": None,

@@ -90,6 +90,9 @@ def test_disconnected_detection_and_one_push():
     looks = (Look(0.1, 0.004, False, (0, 1)), Look(4.0, 0.004, False, (0,)))
     cps = (_cp("stage1", 3.0), _cp("stage2", 5.0, captured=(1,)), _cp("stage3", 6.0))
     assert judge(replace(t, looks=looks, checkpoints=cps)).reason == "disconnected"
+    hidden_inside = (Look(0.1, 0.004, False, (0, 1)), Look(4.0, 0.004, False, (0,), inside=(1,)))
+    o = judge(replace(t, looks=hidden_inside, checkpoints=cps))
+    assert o.reason != "disconnected"  # unseen only once it was inside the gripper
     cps = (_cp("stage1", 3.0, captured=(1,), in_layer=(1,)),) + cps[1:]
     o = judge(replace(t, checkpoints=cps))
     assert (o.failed_step, o.reason) == ("stage1", "one_push")
