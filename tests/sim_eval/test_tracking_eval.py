@@ -209,3 +209,25 @@ def test_reid_from_tracks_needs_a_detector(rendered, tmp_path, capsys):
         == 2
     )
     assert "needs --detector" in capsys.readouterr().err
+
+
+def test_eval_with_an_onnx_descriptor_on_the_frames(rendered, tmp_path):
+    import torch
+
+    from strawpick.export.onnx_export import DescriptorExportConfig, export_descriptor
+    from strawpick.models.descriptor import Descriptor, DescriptorConfig
+
+    torch.manual_seed(0)
+    path = tmp_path / "descriptor.onnx"
+    export_descriptor(
+        Descriptor(DescriptorConfig(input_hw=(32, 16), feature_dim=16)).eval(),
+        path,
+        DescriptorExportConfig(),
+        input_width=16,
+        input_height=32,
+        feature_dim=16,
+    )
+    seq, _ = rendered
+    cfg = TrackingEvalConfig(sequences=seq, out=tmp_path / "eval", descriptor=path, plots=False)
+    overall = evaluate_mot_sequences(cfg)["sequences"]["OVERALL"]
+    assert overall["MOTA"] > 0.8 and overall["IDF1"] > 0.8

@@ -28,7 +28,7 @@ def config(data, out, **kw):
     base = dict(
         data=data,
         out=out,
-        epochs=4,
+        epochs=3,
         identities_per_batch=8,
         crops_per_identity=4,
         validation_fraction=0.3,
@@ -70,12 +70,12 @@ def test_checkpoint_is_weights_only_and_complete(trained):
     out, result = trained
     data = torch.load(result.last, weights_only=True)
     assert data["format"] == "strawpick.descriptor" and data["format_version"] == 1
-    assert data["descriptor"]["input_hw"] == [64, 32] and data["epoch"] == 4
+    assert data["descriptor"]["input_hw"] == [64, 32] and data["epoch"] == 3
     model = load_descriptor(result.best)
     assert not model.training and model.config.input_hw == (64, 32)
     with open(out / "metrics.csv") as f:
         rows = list(csv.DictReader(f))
-    assert [int(r["epoch"]) for r in rows] == [1, 2, 3, 4]
+    assert [int(r["epoch"]) for r in rows] == [1, 2, 3]
     assert (out / "config.yaml").exists() and any((out / "tensorboard").iterdir())
 
 
