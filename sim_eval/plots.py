@@ -139,12 +139,18 @@ def write_figures(
     first successes and failures of the paper's method, else of any method)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    paths = [
-        plot_obstacles(report, out / "success_vs_obstacles.png"),
-        plot_accuracy(records, out / "positional_accuracy.png"),
-    ]
     judged = [r for r in records if r.get("outcome") and len(r.get("trajectory") or ()) >= 2]
     preferred = [r for r in judged if r["method"] == "hybrid"] or judged
+    # every method sees the same scenes and first looks: one method's records, no duplicates
+    one = preferred[0]["method"] if preferred else None
+    paths = [
+        plot_obstacles(report, out / "success_vs_obstacles.png"),
+        plot_accuracy(
+            [r for r in records if r.get("method") == one],
+            out / "positional_accuracy.png",
+            title=f"Positional accuracy, first look of each scene ({one})",
+        ),
+    ]
     chosen = [r for r in preferred if r["outcome"]["success"]][: n_trajectories - 1]
     chosen += [r for r in preferred if not r["outcome"]["success"]][:1]
     for r in chosen:
