@@ -283,7 +283,7 @@ def plot_summary(summary: Mapping[str, Mapping[str, float]], path: Path) -> Path
     ax1.bar(x - 0.2, [summary[n]["MOTA"] for n in names], 0.4, label="MOTA")
     ax1.bar(x + 0.2, [summary[n]["IDF1"] for n in names], 0.4, label="IDF1")
     ax1.set_ylim(min(0.0, *[summary[n]["MOTA"] for n in names]), 1.0)
-    ax1.legend()
+    ax1.legend(loc="lower right")
     ax2.bar(x, [summary[n]["ID_switches"] for n in names], color="tab:red")
     ax2.set_title("ID switches")
     for ax in (ax1, ax2):
@@ -303,7 +303,9 @@ def plot_tracks(hyp: Sequence[FrameBoxes], path: Path, title: str) -> Path:
 
     fig, ax = plt.subplots(figsize=(8, 3.5))
     for h in hyp:
-        ax.scatter(np.full(len(h.ids), h.frame), h.ids, s=2, c=h.ids % 10, cmap="tab10")
+        ax.scatter(
+            np.full(len(h.ids), h.frame), h.ids, s=2, c=h.ids % 10, cmap="tab10", vmin=0, vmax=9
+        )
     ax.set_xlabel("frame")
     ax.set_ylabel("track id")
     ax.set_title(title)
