@@ -161,14 +161,11 @@ def _train_epoch(
     return {"loss": float(np.mean(losses)), "train_acc": correct / max(seen, 1)}
 
 
-def train_reid(cfg: ReidTrainConfig) -> ReidTrainResult:
-    """Train the descriptor; see the module docstring for what is written under ``cfg.out``."""
-    torch.manual_seed(cfg.seed)
-    if cfg.device.startswith("cuda") and not torch.cuda.is_available():
-        raise ValueError(f"device {cfg.device!r}: this torch sees no CUDA device")
-    device = torch.device(cfg.device)
-    splits = _load_splits(cfg)
-    train_set = splits["train"]
+def _train_loader(
+    cfg: ReidTrainConfig, train_set: IdentitySet
+) -> tuple[DataLoader, PKBatchSampler, list[str]]:
+    """The P x K loader over the training identities, its sampler, and the identity names in
+    classifier row order."""
     names = sorted(train_set.identities)
     label_of = {n: i for i, n in enumerate(names)}
     items = train_set.items()
@@ -177,11 +174,43 @@ def train_reid(cfg: ReidTrainConfig) -> ReidTrainResult:
     steps = cfg.steps_per_epoch or max(1, len(items) // (p * k))
     sampler = PKBatchSampler(labels, p, k, steps, cfg.seed)
     dataset = CropDataset([path for path, _ in items], labels, cfg.descriptor.input_hw)
-    loader = DataLoader(dataset, batch_sampler=sampler, num_workers=cfg.workers)
+    return DataLoader(dataset, batch_sampler=sampler, num_workers=cfg.workers), sampler, names
+
+
+def _checkpoint_contents(
+    cfg: ReidTrainConfig,
+    names: list[str],
+    model: Descriptor,
+    classifier: CosineSoftmax,
+    optimizer: torch.optim.Optimizer,
+    history: list[dict[str, float]],
+    best_map: float,
+) -> dict[str, Any]:
+    return {
+        "descriptor": to_mapping(cfg.descriptor),
+        "train": to_mapping(cfg),
+        "identities": names,
+        "epoch": int(history[-1]["epoch"]),
+        "model": {k: v.detach().cpu() for k, v in model.state_dict().items()},
+        "classifier": {k: v.detach().cpu() for k, v in classifier.state_dict().items()},
+        "optimizer": optimizer.state_dict(),
+        "metrics": {k: float(v) for k, v in history[-1].items()},
+        "best_map": float(best_map),
+        "history": [{k: float(v) for k, v in r.items()} for r in history],
+    }
+
+
+def train_reid(cfg: ReidTrainConfig) -> ReidTrainResult:
+    """Train the descriptor; see the module docstring for what is written under ``cfg.out``."""
+    torch.manual_seed(cfg.seed)
+    if cfg.device.startswith("cuda") and not torch.cuda.is_available():
+        raise ValueError(f"device {cfg.device!r}: this torch sees no CUDA device")
+    device = torch.device(cfg.device)
+    splits = _load_splits(cfg)
+    loader, sampler, names = _train_loader(cfg, splits["train"])
     val_query, val_gallery = validation_pairs(
         splits.get("validation", IdentitySet(cfg.data, {})), cfg.max_queries
     )
-
     model = Descriptor(cfg.descriptor).to(device)
     classifier = CosineSoftmax(cfg.descriptor.feature_dim, len(names)).to(device)
     optimizer = torch.optim.Adam([*model.parameters(), *classifier.parameters()], lr=cfg.lr)
@@ -195,20 +224,17 @@ def train_reid(cfg: ReidTrainConfig) -> ReidTrainResult:
         start, best_map, history = _resume(last, model, classifier, optimizer, names)
     log_csv = _CsvLog(out / "metrics.csv", after_epoch=start - 1)
     writer = _tensorboard(out / "tensorboard") if cfg.tensorboard else None
+    nan_metrics = {"rank1": float("nan"), "rank5": float("nan"), "mAP": float("nan")}
     for epoch in range(start, cfg.epochs + 1):
         t0 = time.perf_counter()
         sampler.set_epoch(epoch)
         generator = torch.Generator().manual_seed(cfg.seed * 100_003 + epoch)
-        row: dict[str, float] = {"epoch": epoch, "steps": steps}
+        row: dict[str, float] = {"epoch": epoch, "steps": len(sampler)}
         row |= _train_epoch(
             model, classifier, optimizer, loader, generator, cfg, device, f"epoch {epoch}"
         )
         row["kappa"] = float(classifier.kappa.detach())
-        metrics = (
-            evaluate_reid(model, val_query, val_gallery, device)
-            if val_query
-            else {"rank1": float("nan"), "rank5": float("nan"), "mAP": float("nan")}
-        )
+        metrics = evaluate_reid(model, val_query, val_gallery, device) if val_query else nan_metrics
         row |= {m: metrics[m] for m in ("rank1", "rank5", "mAP")}
         row["seconds"] = time.perf_counter() - t0
         history.append(row)
@@ -216,22 +242,12 @@ def train_reid(cfg: ReidTrainConfig) -> ReidTrainResult:
         if writer is not None:
             for key in ("loss", "train_acc", "kappa", "rank1", "rank5", "mAP"):
                 writer.add_scalar(f"reid/{key}", row[key], epoch)
-        improved = not np.isnan(row["mAP"]) and row["mAP"] > best_map
-        best_map = max(best_map, row["mAP"]) if improved else best_map
-        contents = {
-            "descriptor": to_mapping(cfg.descriptor),
-            "train": to_mapping(cfg),
-            "identities": names,
-            "epoch": epoch,
-            "model": {k: v.detach().cpu() for k, v in model.state_dict().items()},
-            "classifier": {k: v.detach().cpu() for k, v in classifier.state_dict().items()},
-            "optimizer": optimizer.state_dict(),
-            "metrics": {k: float(v) for k, v in row.items()},
-            "best_map": float(best_map),
-            "history": [{k: float(v) for k, v in r.items()} for r in history],
-        }
+        # without validation identities the best checkpoint is the latest
+        improved = np.isnan(row["mAP"]) or row["mAP"] > best_map
+        best_map = row["mAP"] if improved and not np.isnan(row["mAP"]) else best_map
+        contents = _checkpoint_contents(cfg, names, model, classifier, optimizer, history, best_map)
         save_descriptor_checkpoint(last, **contents)
-        if improved or not best.exists():
+        if improved:
             save_descriptor_checkpoint(best, **contents)
     if writer is not None:
         writer.close()

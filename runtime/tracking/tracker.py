@@ -210,27 +210,32 @@ class Tracker:
                 means[i], covs[i], xyah[d], feature, float(scores[keep[d]]), int(keep[d])
             )
 
+    def _frame_costs(
+        self, xyah: np.ndarray, feats: np.ndarray | None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(T, N) squared Mahalanobis distances and (T, N) cascade costs, once per frame (the
+        cascade levels and the stages index into them). The cascade cost is the cosine
+        distance to the track's gallery (computed inside the gate only) or, without
+        appearance, the Mahalanobis distance scaled so that the gate's edge costs 1."""
+        c = self.config
+        n_tracks = len(self.tracks)
+        if not n_tracks or not len(xyah):
+            empty = np.zeros((n_tracks, len(xyah)))
+            return empty, empty
+        means = np.stack([t.mean for t in self.tracks])
+        covs = np.stack([t.covariance for t in self.tracks])
+        gating = self.kf.gating_distance_batch(means, covs, xyah)
+        if feats is None:
+            return gating, gating / c.gating_threshold
+        targets = [t.track_id for t in self.tracks]
+        return gating, self.metric.distance(feats, targets, gating <= c.gating_threshold)
+
     def _match(
         self, boxes: np.ndarray, xyah: np.ndarray, feats: np.ndarray | None
     ) -> tuple[list[tuple[int, int]], list[int], list[int]]:
         c = self.config
-        n_tracks = len(self.tracks)
-        # the cascade's cost: cosine distance to the gallery, or without appearance the
-        # Mahalanobis distance scaled so that the gate's edge costs 1
+        gating, appearance = self._frame_costs(xyah, feats)
         max_cascade_cost = c.max_cosine_distance if feats is not None else 1.0
-        if n_tracks and len(boxes):
-            # every matrix once per frame; the cascade levels and stages index into them
-            means = np.stack([t.mean for t in self.tracks])
-            covs = np.stack([t.covariance for t in self.tracks])
-            gating = self.kf.gating_distance_batch(means, covs, xyah)  # (T, N)
-            if feats is None:
-                appearance = gating / c.gating_threshold
-            else:
-                appearance = self.metric.distance(
-                    feats, [t.track_id for t in self.tracks], gating <= c.gating_threshold
-                )
-        else:
-            gating = appearance = np.zeros((n_tracks, len(boxes)))
 
         def gated_metric(
             tracks: Sequence[Track], track_indices: Sequence[int], det_indices: Sequence[int]
