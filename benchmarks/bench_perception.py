@@ -123,9 +123,11 @@ class NetworkThenTruth:
 
     def __init__(self, detector: OnnxDetector, camera: SceneCamera) -> None:
         self.detector, self.camera = detector, camera
+        self.network: list[float] = []
 
     def detect(self, color_rgb: np.ndarray) -> Detections:
         self.detector.detect(color_rgb)
+        self.network.append(self.detector.last_timing["network"])
         boxes = self.camera.boxes()
         classes = np.where(self.camera.ripe, 0, 1)
         return Detections(boxes.astype(np.float32), np.full(len(boxes), 0.9, np.float32), classes)
@@ -139,15 +141,15 @@ def measure(
     descriptor = None
     if appearance:
         descriptor = OnnxDescriptor(paths["descriptor"], intra_op_threads=threads)
-    loop = PerceptionLoop(
-        camera, NetworkThenTruth(detector, camera), np.eye(4), PerceptionConfig(), descriptor
-    )
+    wrapped = NetworkThenTruth(detector, camera)
+    loop = PerceptionLoop(camera, wrapped, np.eye(4), PerceptionConfig(), descriptor)
     steps = []
     for i in range(frames + 3):
         snapshot = loop.snapshot()
         if i >= 3:  # warm-up: sessions, tracker confirmation
             steps.append(dict(snapshot.latency_s))
     med = {k: float(np.median([s[k] for s in steps])) for k in steps[0]}
+    med["network"] = float(np.median(wrapped.network[3:]))
     med["n_localised"] = len(snapshot.berries)
     return med
 
@@ -206,7 +208,8 @@ def main() -> None:
     paths = export_models(args.size)
     rows = []
     print(
-        f"{'model':<36} {'N':>3} {'FPS':>6} {'detect':>8} {'describe':>9} {'track':>7} "
+        f"{'model':<36} {'N':>3} {'FPS':>6} {'detect':>8} {'(net)':>7} {'describe':>9} "
+        f"{'track':>7} "
         f"{'localise':>9} {'non-det/det':>11}  (ms, median of {args.frames} frames)"
     )
     modes = {"on": [True], "off": [False], "both": [True, False]}[args.appearance]
@@ -220,7 +223,7 @@ def main() -> None:
             non_det = r["describe"] + r["track"] + r["localise"]
             print(
                 f"{label:<36} {n:>3} {1 / r['total']:>6.1f} {r['detect'] * 1e3:>8.1f} "
-                f"{r['describe'] * 1e3:>9.2f} {r['track'] * 1e3:>7.2f} "
+                f"{r['network'] * 1e3:>7.1f} {r['describe'] * 1e3:>9.2f} {r['track'] * 1e3:>7.2f} "
                 f"{r['localise'] * 1e3:>9.2f} {non_det / r['detect']:>10.1%}"
             )
     plot(rows, args.out)

@@ -16,6 +16,7 @@ it); ``exact_preprocess=True`` uses the numpy path.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
@@ -48,7 +49,10 @@ GPU_PROVIDERS = ("TensorrtExecutionProvider", "CUDAExecutionProvider")
 @dataclass(frozen=True)
 class DetectorConfig:
     """conf_threshold: on objectness x class probability (the paper's robot uses 0.7).
-    providers: "auto" (TensorRT, CUDA when present, else CPU), "cpu", or a comma list."""
+    providers: "auto" (TensorRT, CUDA when present, else CPU), "cpu", or a comma list.
+    allow_spinning: ONNX Runtime's worker threads busy-wait after a run; off by default
+    because on a robot computer the cores are shared (tracker, controller, camera), where
+    spinning slowed yolov4-tiny from ~150 to ~220 ms median on this loaded 2-core machine."""
 
     conf_threshold: float = spec(0.7, lo=0.0, hi=1.0)
     iou_threshold: float = spec(0.45, lo=0.0, hi=1.0)
@@ -57,6 +61,7 @@ class DetectorConfig:
     graph_optimization: Literal["disable", "basic", "extended", "all"] = "all"
     providers: str = "auto"
     exact_preprocess: bool = False
+    allow_spinning: bool = False
 
     def __post_init__(self) -> None:
         check_range(self)
@@ -77,10 +82,11 @@ def choose_providers(request: str) -> list[str]:
 
 
 def make_session(
-    path: str | Path, threads: int, graph: str, providers: str
+    path: str | Path, threads: int, graph: str, providers: str, spinning: bool = False
 ) -> ort.InferenceSession:
     """An InferenceSession with the runtime's thread and optimisation settings."""
     options = ort.SessionOptions()
+    options.add_session_config_entry("session.intra_op.allow_spinning", "1" if spinning else "0")
     options.intra_op_num_threads = threads
     options.inter_op_num_threads = 1
     options.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
@@ -117,11 +123,15 @@ class OnnxDetector:
         self.path = Path(path)
         self.config = config or DetectorConfig()
         c = self.config
-        self.session = make_session(path, c.intra_op_threads, c.graph_optimization, c.providers)
+        self.session = make_session(
+            path, c.intra_op_threads, c.graph_optimization, c.providers, c.allow_spinning
+        )
         self.meta: ModelMeta = read_meta(self.session)
         if self.meta.kind != "detector":
             raise MetadataError(f"{path}: a {self.meta.kind} model, not a detector")
         self.input_name = self.session.get_inputs()[0].name
+        #: seconds spent in the last detect_batch: "preprocess", "network", "postprocess"
+        self.last_timing: dict[str, float] = {}
 
     @property
     def class_names(self) -> tuple[str, ...]:
@@ -167,8 +177,11 @@ class OnnxDetector:
         """Detections for each (H, W, 3) uint8 RGB image, boxes in that image's pixels."""
         if not images_rgb:
             return []
+        t0 = time.perf_counter()
         prepared = [self.prepare(im) for im in images_rgb]
+        t1 = time.perf_counter()
         boxes, scores = self.run(np.stack([p[0] for p in prepared]))
+        t2 = time.perf_counter()
         c, m = self.config, self.meta
         result = []
         for i, (_, info) in enumerate(prepared):
@@ -188,6 +201,8 @@ class OnnxDetector:
                     kept_classes,
                 )
             )
+        t3 = time.perf_counter()
+        self.last_timing = {"preprocess": t1 - t0, "network": t2 - t1, "postprocess": t3 - t2}
         return result
 
     def detect(self, color_rgb: np.ndarray) -> Detections:

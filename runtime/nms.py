@@ -50,16 +50,19 @@ def nms_single_class(
     iou_threshold: float,
     kind: NmsKind = "greedy",
     beta: float = 0.6,
+    max_keep: int | None = None,
 ) -> np.ndarray:
     """Greedy NMS over boxes of one class.
 
     boxes_xyxy: (N, 4) float. scores: (N,). Returns (K,) int64 indices kept, best first.
     Ties in score keep the earlier box (stable sort), so the result is deterministic.
+    ``max_keep`` stops after that many boxes: greedy NMS keeps boxes in score order, so the
+    first ``max_keep`` are the same as without the limit, at a bounded cost.
     """
     boxes = np.asarray(boxes_xyxy, dtype=np.float64).reshape(-1, 4)
     order = np.argsort(-np.asarray(scores, dtype=np.float64), kind="stable")
     keep: list[int] = []
-    while order.size:
+    while order.size and (max_keep is None or len(keep) < max_keep):
         best = int(order[0])
         keep.append(best)
         if order.size == 1:
@@ -88,13 +91,16 @@ def nms(
     if len(boxes) != len(scores):
         raise ValueError(f"nms: {len(boxes)} boxes but {len(scores)} scores")
     if classes is None:
-        keep = nms_single_class(boxes, scores, iou_threshold, kind, beta)
+        keep = nms_single_class(boxes, scores, iou_threshold, kind, beta, max_detections)
     else:
         classes = np.asarray(classes).reshape(-1)
         parts = []
         for c in np.unique(classes):
             idx = np.flatnonzero(classes == c)
-            parts.append(idx[nms_single_class(boxes[idx], scores[idx], iou_threshold, kind, beta)])
+            kept = nms_single_class(
+                boxes[idx], scores[idx], iou_threshold, kind, beta, max_detections
+            )
+            parts.append(idx[kept])
         keep = np.concatenate(parts) if parts else np.zeros((0,), np.int64)
         keep = keep[np.argsort(-scores[keep], kind="stable")]
     if max_detections is not None:

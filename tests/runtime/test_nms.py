@@ -51,3 +51,11 @@ def test_max_detections_and_empty():
     boxes, scores, classes = _random_boxes(np.random.default_rng(1), 50)
     assert len(nms(boxes, scores, classes, 0.99, max_detections=7)) == 7
     assert nms(np.zeros((0, 4)), np.zeros(0), np.zeros(0, int), 0.5).shape == (0,)
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 10**6), cap=st.integers(1, 20))
+def test_the_cap_keeps_the_same_first_boxes(seed, cap):
+    boxes, scores, classes = _random_boxes(np.random.default_rng(seed), 60)
+    full = nms(boxes, scores, classes, 0.3)
+    assert nms(boxes, scores, classes, 0.3, max_detections=cap).tolist() == full[:cap].tolist()
