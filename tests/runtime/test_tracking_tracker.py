@@ -2,6 +2,8 @@
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from strawpick.config import ConfigError, from_mapping
 from strawpick.runtime.tracking.tracker import Tracker, TrackerConfig
@@ -154,3 +156,32 @@ def test_recovery_from_last_observation_keeps_the_identity():
         ids[recover] = [o.track_id for o in out]
     assert ids[True] == [1]
     assert ids[False] == [2]
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 10_000), st.booleans())
+def test_invariants_on_random_frames(seed, with_features):
+    rng = np.random.default_rng(seed)
+    tracker = Tracker(TrackerConfig(n_init=2, classes=(0,)))
+    for _ in range(15):
+        n = int(rng.integers(0, 8))
+        xy = rng.uniform(0, 300, (n, 2))
+        wh = rng.uniform(-5, 60, (n, 2))  # some invalid (negative) sizes
+        boxes = np.concatenate([xy, xy + wh], axis=1)
+        boxes[rng.random(n) < 0.1] = np.nan
+        d = dets(boxes, rng.uniform(0, 1, n), rng.integers(0, 2, n))
+        feats = rng.normal(size=(n, 8)) if with_features else None
+        tracker.predict()
+        out = tracker.update(d, feats)
+        idx = [o.detection_index for o in out]
+        assert len(set(idx)) == len(idx)  # one track per detection
+        assert len({o.track_id for o in out}) == len(out)
+        for o in out:
+            b = d.boxes_xyxy[o.detection_index]
+            assert d.classes[o.detection_index] == 0 and d.scores[o.detection_index] >= 0.7
+            assert np.all(np.isfinite(b)) and b[2] > b[0] and b[3] > b[1]
+        ids = {t.track_id for t in tracker.tracks}
+        assert len(ids) == len(tracker.tracks)
+        assert all(0 < i < tracker._next_id for i in ids)
+        for gallery in tracker.metric.galleries.values():
+            assert gallery.size <= 100
