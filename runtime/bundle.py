@@ -188,7 +188,7 @@ def perception_loop(bundle: Bundle, camera: Any) -> Any:
     config = bundle.perception
     detector = OnnxDetector(bundle.detector_path, config.detector)
     descriptor = None
-    if bundle.descriptor_path is not None:
+    if bundle.descriptor_path is not None and config.use_descriptor:
         descriptor = OnnxDescriptor(
             bundle.descriptor_path, config.descriptor_threads, providers=config.detector.providers
         )

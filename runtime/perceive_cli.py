@@ -154,7 +154,9 @@ def _loop(args: argparse.Namespace, camera: Any, sim_extrinsic: np.ndarray | Non
     config = load_yaml(PerceptionConfig, args.config) if args.config else PerceptionConfig()
     detector = OnnxDetector(args.model, config.detector)
     descriptor = (
-        OnnxDescriptor(args.descriptor, config.descriptor_threads) if args.descriptor else None
+        OnnxDescriptor(args.descriptor, config.descriptor_threads)
+        if args.descriptor and config.use_descriptor
+        else None
     )
     return PerceptionLoop(camera, detector, extrinsic, config, descriptor, detector.class_names)
 

@@ -51,10 +51,13 @@ class FeatureExtractor(Protocol):
 class PerceptionConfig:
     """The loop's parameters (``perception.yaml`` of a bundle). ``detector`` configures the
     ONNX detector when the loop is built from model files (ignored for other detectors);
-    descriptor_threads: ONNX Runtime intra-op threads of the descriptor."""
+    descriptor_threads: ONNX Runtime intra-op threads of the descriptor. use_descriptor: False
+    runs Deep SORT on motion and IoU only (the descriptor costs ~30 ms per crop on one CPU
+    core, see docs/perception.md), even when a bundle has one."""
 
     detector: DetectorConfig = field(default_factory=DetectorConfig)
     descriptor_threads: int = spec(1, lo=0, hi=256)
+    use_descriptor: bool = True
     localisation: LocalisationConfig = field(default_factory=LocalisationConfig)
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
     ripe_class: int = spec(0, lo=0, help="class index of ripe berries (tracked, pickable)")
@@ -150,8 +153,10 @@ class PerceptionLoop:
         return self.last
 
     def _features(self, frame: RGBDFrame, detections: Detections) -> np.ndarray:
-        """(N, D) features; only the tracked classes' crops go through the descriptor."""
+        """(N, D) features; only the crops the tracker uses (tracked classes, confident enough)
+        go through the descriptor."""
         tracked = np.isin(detections.classes, self.config.tracker.classes)
+        tracked &= detections.scores >= self.config.tracker.min_confidence
         if self.descriptor is None:
             return np.ones((len(detections), 1), np.float32)
         features = None
