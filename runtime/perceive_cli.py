@@ -161,6 +161,18 @@ def _loop(args: argparse.Namespace, camera: Any, sim_extrinsic: np.ndarray | Non
     return PerceptionLoop(camera, detector, extrinsic, config, descriptor, detector.class_names)
 
 
+def _show(image: np.ndarray) -> bool:
+    """Show a frame; False when the user pressed q or Esc."""
+    try:
+        cv2.imshow("strawpick perceive", image)
+        return cv2.waitKey(1) & 0xFF not in (27, ord("q"))
+    except cv2.error:
+        raise SystemExit(
+            "strawpick perceive --show: this OpenCV has no GUI support "
+            "(opencv-python-headless); use --out DIR, or install opencv-python"
+        ) from None
+
+
 def run(args: argparse.Namespace) -> int:
     from strawpick.runtime.camera_recording import EndOfRecording, RecordingTap, SessionRecorder
 
@@ -184,10 +196,8 @@ def run(args: argparse.Namespace) -> int:
             if log is not None:
                 log.write(json.dumps(snapshot_record(index, step.snapshot)) + "\n")
                 cv2.imwrite(str(args.out / "frames" / f"{index:06d}.jpg"), image)
-            if args.show:
-                cv2.imshow("strawpick perceive", image)
-                if cv2.waitKey(1) & 0xFF in (27, ord("q")):
-                    break
+            if args.show and not _show(image):
+                break
             index += 1
     finally:
         if log is not None:

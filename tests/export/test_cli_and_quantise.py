@@ -113,3 +113,20 @@ def test_fp16_and_int8_report_the_change(detector_onnx, tmp_path):
         meta = quantise_detector(detector_onnx, out, precision, calib, log=lines.append)
         assert meta.precision == precision and read_meta(out).precision == precision
         assert any("finds" in line and "of the fp32 boxes" in line for line in lines)
+
+
+def test_ap50_before_and_after_with_a_labelled_dataset(detector_onnx, tmp_path):
+    from strawpick.datasets.types import DetectionSet, Sample
+    from strawpick.datasets.yolo import write
+
+    (tmp_path / "images").mkdir()
+    samples = []
+    for i, im in enumerate(synthetic_images(3, seed=2)):
+        cv2.imwrite(str(tmp_path / "images" / f"{i}.png"), im[:, :, ::-1])
+        boxes = np.array([[100, 100, 140, 150], [300, 200, 330, 240]], float)
+        samples.append(Sample(f"images/{i}.png", 640, 480, boxes, np.array([0, 1])))
+    write(DetectionSet(tmp_path, ("ripe", "unripe"), tuple(samples)), tmp_path)
+    lines = []
+    quantise_detector(detector_onnx, tmp_path / "h.onnx", "fp16", None, tmp_path, lines.append)
+    ap_lines = [line for line in lines if line.startswith("AP@0.5")]
+    assert len(ap_lines) == 2 and "ripe: fp32" in ap_lines[0] and "-> fp16" in ap_lines[0]
