@@ -9,8 +9,10 @@ from strawpick.export.onnx_export import DetectorExportConfig, ExportError, conf
 from strawpick.export.pipeline import export_and_verify_detector, synthetic_images
 from strawpick.export.verify import require, verify_detector
 from strawpick.models.darknet import Darknet
+from strawpick.models.inference import DetectOptions, detect
 from strawpick.models.weights import load_darknet_weights
 from strawpick.preprocess import preprocess
+from strawpick.runtime.detector import DetectorConfig, OnnxDetector
 from strawpick.runtime.onnx_meta import ModelMeta, read_meta
 
 GOLDEN = "/work/shared/darknet/golden/micro-yolov4/"
@@ -65,8 +67,18 @@ def test_decoded_dynamic_export_matches_torch(tmp_path):
     config = DetectorExportConfig(output="decoded", dynamic_batch=True, resize="resize")
     result = export_and_verify_detector(micro(), path, config, log=lambda s: None)
     assert result.report.ok and result.meta.dynamic_batch
-    x = np.stack([preprocess(im, 96, 64).tensor for im in synthetic_images(3, seed=5)])
+    images = synthetic_images(3, seed=5)
+    x = np.stack([preprocess(im, 96, 64).tensor for im in images])
     assert verify_detector(str(path), micro(), x).ok  # batch of 3 through the dynamic axis
+    # The runtime on decoded outputs gives the torch detector's detections.
+    config = DetectorConfig(conf_threshold=0.6, exact_preprocess=True, max_detections=1000)
+    runtime = OnnxDetector(path, config)
+    ours = runtime.detect_batch(images)
+    theirs = detect(micro(), images, DetectOptions(conf=0.6, letterbox=False))
+    assert sum(len(d) for d in theirs) > 0
+    for a, b in zip(ours, theirs, strict=True):
+        assert len(a) == len(b)
+        np.testing.assert_allclose(np.sort(a.scores), np.sort(b.scores), atol=1e-4)
 
 
 def test_verification_fails_when_the_model_differs(raw_export):
