@@ -95,15 +95,20 @@ def _export_descriptor(args: argparse.Namespace) -> Path:
         model_version=args.model_version,
         train_config_hash=config_hash(args.train_config) or train_hash,
     )
+    fp32 = args.out if args.precision == "fp32" else args.out.with_suffix(".fp32.onnx")
     export_and_verify_descriptor(
         model,
-        args.out,
+        fp32,
         config,
         input_width=width,
         input_height=height,
         feature_dim=model.config.feature_dim,
         images=args.images,
     )
+    if args.precision != "fp32":
+        from strawpick.export.quantise import quantise_descriptor
+
+        quantise_descriptor(fp32, args.out, args.precision, args.calib_images)
     return args.out
 
 

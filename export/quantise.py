@@ -24,6 +24,7 @@ import onnx
 from strawpick.export.onnx_export import ExportError, write_metadata
 from strawpick.export.pipeline import find_images, read_rgb, synthetic_images
 from strawpick.geometry import iou_matrix_xyxy
+from strawpick.runtime.descriptor import OnnxDescriptor
 from strawpick.runtime.detector import DetectorConfig, OnnxDetector
 from strawpick.runtime.onnx_meta import ModelMeta, read_meta
 from strawpick.types import Detections
@@ -48,13 +49,34 @@ class _ImageReader:
         return next(self._batches, None)
 
 
+class _CropReader:
+    """CalibrationDataReader over batches of descriptor crops (8 random boxes per image)."""
+
+    def __init__(self, descriptor: OnnxDescriptor, images: list[np.ndarray]) -> None:
+        rng = np.random.default_rng(0)
+        batches = []
+        for im in images:
+            h, w = im.shape[:2]
+            xy = rng.uniform(0, [w * 0.85, h * 0.85], (8, 2))
+            boxes = np.concatenate([xy, xy + rng.uniform(16, 96, (8, 2))], 1)
+            batches.append({descriptor.input_name: descriptor.inputs(im, boxes)})
+        self._batches = iter(batches)
+
+    def get_next(self) -> dict[str, np.ndarray] | None:
+        return next(self._batches, None)
+
+
 def to_int8(src: Path, dst: Path, calib_images: list[np.ndarray]) -> None:
     from onnxruntime.quantization import QuantFormat, QuantType, quantize_static
     from onnxruntime.quantization.shape_inference import quant_pre_process
 
     prepared = dst.with_suffix(".pre.onnx")
     quant_pre_process(str(src), str(prepared), skip_symbolic_shape=True)
-    reader = _ImageReader(OnnxDetector(src, DetectorConfig(providers="cpu")), calib_images)
+    reader: _ImageReader | _CropReader
+    if read_meta(src).kind == "descriptor":
+        reader = _CropReader(OnnxDescriptor(src, providers="cpu"), calib_images)
+    else:
+        reader = _ImageReader(OnnxDetector(src, DetectorConfig(providers="cpu")), calib_images)
     quantize_static(
         str(prepared),
         str(dst),
@@ -135,5 +157,41 @@ def quantise_detector(
     log(
         f"wrote {out} ({precision}, {out.stat().st_size / 1e6:.1f} MB; fp32 "
         f"{fp32.stat().st_size / 1e6:.1f} MB)"
+    )
+    return new_meta
+
+
+def quantise_descriptor(
+    fp32: Path,
+    out: Path,
+    precision: str,
+    calib_images: Path | None,
+    log: Callable[[str], None] = print,
+) -> ModelMeta:
+    """The fp16 or int8 descriptor; prints the cosine similarity of its features to fp32's."""
+    meta = read_meta(fp32)
+    if precision == "fp16":
+        to_fp16(fp32, out)
+    elif precision == "int8":
+        if calib_images is None:
+            raise ExportError("int8 needs --calib-images DIR (images with berries)")
+        to_int8(fp32, out, [read_rgb(p) for p in find_images(calib_images, 32)])
+    else:
+        raise ExportError(f"precision {precision!r} is not fp16 or int8")
+    new_meta = ModelMeta(**{**meta.__dict__, "precision": precision})
+    write_metadata(out, new_meta)
+    images = synthetic_images(4, seed=7)
+    a, b = OnnxDescriptor(fp32, providers="cpu"), OnnxDescriptor(out, providers="cpu")
+    rng = np.random.default_rng(1)
+    cos = []
+    for im in images:
+        xy = rng.uniform(0, [500, 380], (8, 2))
+        boxes = np.concatenate([xy, xy + rng.uniform(20, 100, (8, 2))], 1)
+        fa, fb = a.features(im, boxes), b.features(im, boxes)
+        cos.append(np.sum(fa * fb, 1) / (np.linalg.norm(fa, axis=1) * np.linalg.norm(fb, axis=1)))
+    c = np.concatenate(cos)
+    log(
+        f"feature agreement: cosine similarity {precision} vs fp32 mean {c.mean():.5f}, "
+        f"min {c.min():.5f} on {len(c)} crops of synthetic images"
     )
     return new_meta

@@ -93,3 +93,21 @@ def test_a_detector_file_is_not_a_descriptor(tmp_path, exported):
     onnx.save(model, str(tmp_path / "d.onnx"))
     with pytest.raises(MetadataError, match="not a descriptor"):
         OnnxDescriptor(tmp_path / "d.onnx")
+
+
+@pytest.mark.parametrize("precision", ["fp16", "int8"])
+def test_quantised_descriptor_reports_feature_agreement(exported, tmp_path, precision):
+    import cv2
+
+    from strawpick.export.quantise import quantise_descriptor
+
+    for i, im in enumerate(synthetic_images(3, seed=8)):
+        cv2.imwrite(str(tmp_path / f"{i}.png"), im[:, :, ::-1])
+    lines = []
+    out = tmp_path / f"d.{precision}.onnx"
+    meta = quantise_descriptor(exported[0].path, out, precision, tmp_path, lines.append)
+    assert meta.precision == precision and read_meta(out).feature_dim == 16
+    assert OnnxDescriptor(out).features(
+        synthetic_images(1)[0], np.array([[0, 0, 50, 60.0]])
+    ).shape == (1, 16)
+    assert any("cosine similarity" in line for line in lines)
