@@ -50,3 +50,11 @@ def test_same_task_gives_the_same_record(tasks, records):
 def test_two_workers_give_identical_records(tasks, records, tmp_path):
     two = run_tasks(run_episode, tasks, tmp_path / "w2.jsonl", workers=2, progress=False)
     assert [_strip(r) for r in two] == [_strip(r) for r in records]
+
+
+def test_ray_backend_gives_identical_records(tasks, records, tmp_path):
+    pytest.importorskip("ray")
+    on_ray = run_tasks(
+        run_episode, tasks, tmp_path / "ray.jsonl", workers=2, backend="ray", progress=False
+    )
+    assert [_strip(r) for r in on_ray] == [_strip(r) for r in records]
