@@ -53,6 +53,7 @@ REASONS: Mapping[str, str] = {
     "inaccurate_drag": "8. inaccurate drag",
     "other_peduncle": "c. other peduncle clamped",
     "failed_cut": "d. failed cut",
+    "target_undetected": "target never detected (the paper counted detected targets only)",
     "other": "other (outside the paper's taxonomy)",
 }
 
@@ -216,7 +217,7 @@ def localisation(trace: Trace, cfg: JudgeConfig) -> tuple[bool, str | None, str]
     """Before separation: the first look that saw the target put it within tolerance."""
     first = next((lk for lk in trace.looks if lk.target_error is not None), None)
     if first is None:
-        return False, "occlusion", "target never localised"
+        return False, "target_undetected", "no look contained the target"
     assert first.target_error is not None
     if first.target_error <= cfg.localisation_tol:
         return True, None, ""

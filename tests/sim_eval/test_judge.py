@@ -67,6 +67,8 @@ def test_localisation_error_fails_before_separation_by_occlusion_or_calibration(
         berries=(replace(bad.berries[0], visible=0.5), *bad.berries[1:]),
     )
     assert judge(occluded).reason == "occlusion"
+    never = replace(bad, looks=(Look(0.1, None, False, (1,)),))
+    assert judge(never).reason == "target_undetected"
 
 
 @pytest.mark.parametrize(
