@@ -6,9 +6,12 @@ An episode record is the JSON line the runner writes per episode (see
 episode crashed, with ``error`` holding the traceback), ``p1_errors`` (the positional accuracy
 experiment) and ``trajectory``.
 
-Every rate carries its 95% Wilson score interval and the number of episodes behind it. Table 1's
-stage rows count only episodes that reached the stage with at least one obstacle in its layer;
-before separation, detachment and the whole process count every episode that reached them.
+Only attempts count: an episode whose target perception never detected is reported per method
+as ``not_attempted`` and left out of both tables, as the paper's 109 attempts were all on
+detected targets. Every rate carries its 95% Wilson score interval and the number of episodes
+behind it. Table 1's stage rows count only episodes that reached the stage with at least one
+obstacle in its layer; before separation, detachment and the whole process count every episode
+that reached them.
 Cycle times are means over successes and over failures (simulation seconds).
 """
 
@@ -32,6 +35,9 @@ ROW_LABELS: Mapping[str, str] = {
     "whole_process": "Whole process",
 }
 REPORT_VERSION = 1
+#: Episodes whose target was never detected are not attempts (the paper counted detected
+#: targets only): outside Table 1 and Table 2, counted per method as ``not_attempted``.
+NOT_ATTEMPTED = "target_undetected"
 
 
 def wilson_interval(k: int, n: int, z: float = 1.959964) -> tuple[float, float]:
@@ -52,8 +58,14 @@ def rate_cell(k: int, n: int) -> dict[str, Any]:
     return {"k": k, "n": n, "rate": (k / n) if n else None, "ci95": [lo, hi]}
 
 
+def _attempted(record: Mapping[str, Any]) -> bool:
+    """A judged episode whose target perception detected (the paper's attempts)."""
+    o = record.get("outcome")
+    return o is not None and o.get("reason") != NOT_ATTEMPTED
+
+
 def _judged(records: Iterable[Mapping[str, Any]]) -> list[Mapping[str, Any]]:
-    return [r for r in records if r.get("outcome") is not None]
+    return [r for r in records if _attempted(r)]
 
 
 def table1(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
@@ -140,6 +152,9 @@ def build_report(records: Sequence[Mapping[str, Any]], meta: Mapping[str, Any]) 
         per[m] = {
             "episodes": len(rec),
             "crashed": sum(1 for r in rec if r.get("outcome") is None),
+            "not_attempted": sum(
+                1 for r in rec if (r.get("outcome") or {}).get("reason") == NOT_ATTEMPTED
+            ),
             "table1": table1(rec),
             "table2": table2(rec),
             "by_obstacles": by_obstacles(rec),
@@ -190,7 +205,11 @@ def render_markdown(report: Mapping[str, Any]) -> str:
         f"perception `{meta.get('perception')}`",
         "",
         "Episodes per method: "
-        + ", ".join(f"{m} {per[m]['episodes']} ({per[m]['crashed']} crashed)" for m in methods),
+        + ", ".join(
+            f"{m} {per[m]['episodes']} ({per[m]['crashed']} crashed, "
+            f"{per[m].get('not_attempted', 0)} not attempted: target never detected)"
+            for m in methods
+        ),
         "",
         "## Table 1: success rate per step (95% Wilson CI, episodes counted)",
         "",

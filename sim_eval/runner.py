@@ -147,19 +147,34 @@ def _perception(
     return FixedLatency(loop, robot.clock, suite.oracle.latency)
 
 
-def model_target(perception: Any, world: Any, target: int) -> int | None:
-    """The track id the model's tracker gave the scenario's target: the ripe, tracked berry of
-    a first look nearest the target's true centre (within the matching radius), else None."""
+def acquire_target(
+    perception: Any, world: Any, target: int, oracle: bool, looks: int
+) -> int | None:
+    """Look up to ``looks`` times until the scene's target is seen; its track id, else None.
+
+    The robot picks only berries it has detected (the paper's 109 attempts were all on detected
+    targets), so a pick starts once perception has the target. Oracle track ids are berry ids;
+    the model's tracker id is the ripe, tracked berry nearest the target's true centre (within
+    the matching radius)."""
     from strawpick.sim_eval.recorder import MATCH_RADIUS
 
-    snap = perception.snapshot()
-    truth = world.berry_center(target)
-    best, best_d = None, MATCH_RADIUS
-    for b in snap.berries:
-        d = float(np.linalg.norm(b.box.center - truth))
-        if b.cls == "ripe" and b.track_id is not None and d < best_d:
-            best, best_d = b.track_id, d
-    return best
+    if oracle:
+        perception.set_target(target)
+    for _ in range(looks):
+        snap = perception.snapshot()
+        if oracle:
+            if snap.target is not None and not snap.target_stale:
+                return target
+            continue
+        truth = world.berry_center(target)
+        best, best_d = None, MATCH_RADIUS
+        for b in snap.berries:
+            d = float(np.linalg.norm(b.box.center - truth))
+            if b.cls == "ripe" and b.track_id is not None and d < best_d:
+                best, best_d = b.track_id, d
+        if best is not None:
+            return best
+    return None
 
 
 def p1_errors(world: Any, snap: Any, planner_offset: float) -> list[dict[str, Any]]:
@@ -267,11 +282,9 @@ def run_episode(task: Mapping[str, Any]) -> dict[str, Any]:
     wall = time.perf_counter()
     ep = _setup(task)
     world, rec = ep.world, ep.rec
-    t0 = world.time
-    if task["perception"] == "oracle":
-        track_id: int | None = ep.target  # the oracle's tracker ids are the berry ids
-    else:
-        track_id = model_target(ep.perception, world, ep.target)
+    oracle = task["perception"] == "oracle"
+    track_id = acquire_target(ep.perception, world, ep.target, oracle, ep.suite.acquire_looks)
+    t0 = world.time  # the cycle time of a pick starts once its target is selected
     pick_info, plans = _pick(ep, track_id)
     t_end = world.time
     world.run(0.5)  # let a detached berry settle in the gripper (or fall)

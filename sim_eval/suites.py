@@ -66,6 +66,7 @@ class SuiteConfig:
     perception: str = "oracle"
     max_episode_s: float = spec(40.0, unit="s", lo=1.0, hi=600.0)
     settle_s: float = spec(1.5, unit="s", lo=0.0, hi=30.0, help="physics before the pick")
+    acquire_looks: int = spec(5, lo=1, hi=100, help="looks to find the target before picking")
     shake_amplitude: float = spec(0.0, unit="m", lo=0.0, hi=0.05)
     shake_hz: float = spec(0.0, unit="Hz", lo=0.0, hi=20.0)
     render: bool = False  # oracle: render camera frames anyway (videos); model always renders

@@ -71,12 +71,14 @@ def test_report_json_and_markdown(tmp_path):
     recs = [_rec(i, m) for m in ("look_once", "hybrid") for i in range(3)]
     recs.append(_rec(9, "hybrid", failed="detachment", reason="failed_cut"))
     recs.append({"id": "hybrid/crash", "method": "hybrid", "outcome": None, "error": "boom"})
+    recs.append(_rec(8, "hybrid", failed="before_separation", reason="target_undetected"))
     meta = {"suite": "smoke", "perception": "oracle", "methods": ["look_once", "hybrid"]}
     rep = write_report(recs, meta, tmp_path)
     back = json.loads((tmp_path / "report.json").read_text())
     assert back == json.loads(json.dumps(rep))
     h = back["methods"]["hybrid"]
-    assert h["episodes"] == 5 and h["crashed"] == 1
+    assert h["episodes"] == 6 and h["crashed"] == 1 and h["not_attempted"] == 1
+    assert h["table1"]["before_separation"]["n"] == 4  # the undetected target is no attempt
     assert h["table2"]["detachment"] == {"n": 1, "reasons": {"failed_cut": {"k": 1, "share": 1.0}}}
     assert h["accuracy"]["ripe"]["mean_m"] == pytest.approx(0.007)
     md = (tmp_path / "report.md").read_text()
