@@ -55,7 +55,7 @@ class DemoConfig:
     net_size: int = spec(256, lo=64, hi=1024, unit="px", help="training and export input")
     batch: int = spec(8, lo=1, hi=1024, help="images per optimiser step")
     detector_steps_base: int = spec(60, lo=1, help="optimiser steps (darknet iterations)")
-    learning_rate: float = spec(0.002, lo=0.0, hi=1.0)
+    learning_rate: float = spec(0.001, lo=0.0, hi=1.0, help="after a burn-in of 1/5 of the steps")
     descriptor_epochs_base: int = spec(2, lo=1)
     descriptor_steps_base: int = spec(12, lo=1, help="P x K batches per descriptor epoch")
     identities_per_batch: int = spec(8, lo=1, hi=4096, help="P of the P x K batches")
@@ -185,7 +185,7 @@ def _stage_detector(cfg: DemoConfig, out: Path, data: dict[str, Any], log: Log) 
         width=cfg.net_size,
         height=cfg.net_size,
         learning_rate=cfg.learning_rate,
-        burn_in=steps // 10,
+        burn_in=steps // 5,
         policy="cosine",
         multiscale=False,
         workers=0,
