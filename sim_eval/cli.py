@@ -53,19 +53,27 @@ def _run(args: argparse.Namespace) -> int:
     if args.episodes is not None and args.episodes < 1:
         print(f"--episodes: expected at least 1, got {args.episodes}", file=sys.stderr)
         return 2
-    result = evaluate(
-        args.suite,
-        methods,
-        args.perception,
-        args.out,
-        episodes=args.episodes,
-        workers=args.workers,
-        backend=args.backend,
-        model=args.model,
-        figures=not args.no_figures,
-        video=args.video,
-        progress=not args.quiet,
-    )
+    try:
+        result = evaluate(
+            args.suite,
+            methods,
+            args.perception,
+            args.out,
+            episodes=args.episodes,
+            workers=args.workers,
+            backend=args.backend,
+            model=args.model,
+            figures=not args.no_figures,
+            video=args.video,
+            progress=not args.quiet,
+        )
+    except KeyboardInterrupt:
+        print(
+            f"interrupted: the finished episodes are in {args.out}/episodes.jsonl; "
+            "rerun the same command to resume",
+            file=sys.stderr,
+        )
+        return 130
     if not args.quiet:
         print(result.markdown)
         print(f"wrote {result.out_dir}/report.md, report.json, episodes.jsonl")

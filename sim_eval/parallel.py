@@ -21,6 +21,7 @@ import functools
 import json
 import multiprocessing
 import os
+import signal
 import traceback
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
@@ -80,6 +81,8 @@ def seeded_draw(task: Task) -> Record:
 
 
 def _init_worker() -> None:
+    # Ctrl-C goes to the whole process group: the parent stops the pool, workers stay quiet
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     os.environ.setdefault("MUJOCO_GL", "egl")
 
