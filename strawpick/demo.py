@@ -33,7 +33,7 @@ import numpy as np
 from strawpick.cli import Command
 from strawpick.config import ConfigError, check_range, save_yaml, spec, to_mapping
 
-METHODS_DEFAULT = ("hybrid", "look_once")
+METHODS_DEFAULT = ("direct", "look_once", "hybrid", "hybrid_plus")  # all four
 
 
 @dataclass(frozen=True)
@@ -62,7 +62,7 @@ class DemoConfig:
     crops_per_identity: int = spec(4, lo=1, hi=1024, help="K of the P x K batches")
     suite: str = "smoke"
     methods: tuple[str, ...] = METHODS_DEFAULT
-    episodes_base: int = spec(3, lo=1, help="episodes per method and perception")
+    episodes_base: int = spec(6, lo=1, help="episodes per method and perception")
     workers: int = spec(1, lo=1, hi=256, help="simulation worker processes")
     threads: int = spec(2, lo=1, hi=256, help="torch CPU threads")
     conf_threshold: float = spec(0.7, lo=0.0, hi=1.0, help="runtime detector confidence")
@@ -493,7 +493,7 @@ def _configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--budget", type=float, help="scales images, steps, epochs, episodes (1)")
     p.add_argument("--seed", type=int, help="data, training and evaluation seed (0)")
     p.add_argument("--suite", help="simulation suite name or YAML (smoke)")
-    p.add_argument("--methods", help="comma-separated picking methods (hybrid,look_once)")
+    p.add_argument("--methods", help="comma-separated picking methods (default: all four)")
     p.add_argument("--net-size", type=int, help="detector input, multiple of 32 (256)")
     p.add_argument("--workers", type=int, help="simulation worker processes (1)")
     p.add_argument("--threads", type=int, help="torch CPU threads (2)")
@@ -513,7 +513,16 @@ def demo_config(args: argparse.Namespace) -> DemoConfig:
     from strawpick.config import from_mapping, load_yaml
 
     base = to_mapping(load_yaml(DemoConfig, args.config)) if args.config else {}
-    keys = ("out", "budget", "seed", "suite", "net_size", "workers", "threads", "conf_threshold")
+    keys: tuple[str, ...] = (
+        "out",
+        "budget",
+        "seed",
+        "suite",
+        "net_size",
+        "workers",
+        "threads",
+        "conf_threshold",
+    )
     keys += ("dataset", "detector_weights", "detector_onnx", "descriptor_weights")
     values = {k: getattr(args, k) for k in (*keys, "descriptor_onnx")}
     if args.methods:

@@ -97,6 +97,8 @@ def _detector(summary: Mapping[str, Any], out: Path) -> list[str]:
         ]
     else:
         lines += [f"Weights {det['source']}.", ""]
+    if ev is None:
+        return lines + ["Not evaluated.", ""]
     rows = [(name, _pct(ap)) for name, ap in ev["ap50"].items()]
     rows += [("mAP@0.5", _pct(ev["map50"])), ("mAP@0.5:0.95", _pct(ev["map50_95"]))]
     lines += [f"AP@0.5 per class on the {ev['split']} images:", ""]
@@ -157,11 +159,19 @@ def _cell(cell: Mapping[str, Any]) -> str:
     return f"{100 * cell['rate']:.1f} % [{100 * lo:.0f}-{100 * hi:.0f}] (n={cell['n']})"
 
 
+def _episodes(body: Mapping[str, Any]) -> str:
+    """Episodes run; those whose target no look detected are not attempts (not in Table 1)."""
+    return (
+        f"{body['episodes']} ({body.get('not_attempted', 0)} not attempted, "
+        f"{body['crashed']} crashed)"
+    )
+
+
 def _sim(summary: Mapping[str, Any], out: Path) -> list[str]:
     sims = summary["sim"]
     cols = [(p, m) for m in summary["config"]["methods"] for p in ("model", "oracle")]
     header = ("", *(f"{m} ({p})" for p, m in cols))
-    rows = []
+    rows = [("Episodes", *(_episodes(sims[p]["report"]["methods"][m]) for p, m in cols))]
     for key, label in SIM_ROWS:
         rows.append(
             (label, *(_cell(sims[p]["report"]["methods"][m]["table1"][key]) for p, m in cols))
@@ -178,7 +188,8 @@ def _sim(summary: Mapping[str, Any], out: Path) -> list[str]:
         "",
         f"Suite `{summary['config']['suite']}`, {summary['plan']['episodes']} episodes per method "
         f"and perception, the same scenes for all; success rates with 95% Wilson intervals "
-        f"(episodes crashed: {crashed}).",
+        f"(episodes crashed: {crashed}). An episode whose target perception never detected is "
+        "not an attempt: it is counted in the first row, not in the rates.",
         "",
         *_table(header, rows),
         *_failures(sims, summary["config"]["methods"]),

@@ -23,6 +23,7 @@ TINY = {
     "budget": 0.05,  # images 8, 1 sequence, 3 detector steps, 1 descriptor step, 1 episode
     "sequence_frames": 6,
     "net_size": 64,
+    "methods": ("look_once", "hybrid"),
     "threads": 2,
     "progress": False,
 }
@@ -142,7 +143,7 @@ def test_sim_reports_model_beside_oracle(demo) -> None:
     text = result.report.read_text()
     header = "|  | " + " | ".join(f"{m} ({p})" for m in cfg.methods for p in ("model", "oracle"))
     assert header in text
-    for _, label in SIM_ROWS:
+    for _, label in (("", "Episodes"), *SIM_ROWS):
         assert re.search(rf"^\| {re.escape(label)} \|", text, re.M), label
     for perception in ("model", "oracle"):
         sim = result.summary["sim"][perception]
@@ -160,9 +161,8 @@ def test_stages_start_from_existing_artifacts(demo, tmp_path: Path) -> None:
         dataset=cfg.out / "data",
         detector_onnx=Path(export["detector"]["path"]),
         descriptor_weights=Path(first.summary["descriptor"]["weights"]),
-        methods=("hybrid",),
         figures=False,
-        **TINY,
+        **{**TINY, "methods": ("hybrid",)},
     )
     lines: list[str] = []
     result = run_demo(cfg2, log=lines.append)
