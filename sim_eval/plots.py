@@ -80,7 +80,8 @@ def plot_accuracy(records: Sequence[Mapping[str, Any]], path: str | Path, title:
     ax.set_xlabel("positional error |P1 - true tip| [mm]")
     ax.set_ylabel("berries")
     ax.set_title(title or "Positional accuracy", fontsize=10)
-    ax.legend(fontsize=8)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=8)
     out = Path(path)
     fig.savefig(out, dpi=110, bbox_inches="tight")
     plt.close(fig)
@@ -108,7 +109,8 @@ def plot_obstacles(report: Mapping[str, Any], path: str | Path) -> Path:
         ax.set_xlabel("obstacles in the layer")
         ax.set_ylim(-0.05, 1.05)
     axes[0].set_ylabel("whole-process success")
-    axes[-1].legend(fontsize=8)
+    if axes[-1].get_legend_handles_labels()[0]:
+        axes[-1].legend(fontsize=8)
     out = Path(path)
     fig.savefig(out, dpi=110, bbox_inches="tight")
     plt.close(fig)
