@@ -15,10 +15,15 @@
 #   7. copy the models, their metrics and the sim reports into models/zoo/
 # Everything it measured is in OUT/zoo_summary.txt, the material of models/zoo/MODEL_CARD.md.
 #
-# Running time: one detector step costs about (BATCH x seconds per image); measured on the
-# shared 2-core machine under load (load average 7-9): ~0.8 s per 320 px image, ~0.6 s per
-# 256 px image; an idle machine is 2-4x faster. The defaults (3000 steps of 16 images at 320)
-# are ~10 h loaded, ~3-5 h idle; synthesis ~8 min, the descriptor ~1 h, the rest ~15 min.
+# Running time, from the per-step times measured on the shared 2-core machine (2 torch
+# threads): detector ~0.8 s per 320 px training image at load 8 (13 s per 16-image step),
+# ~0.56 s per 256 px image at load 3-5 (4.5 s per 8-image step); descriptor ~0.11-0.16 s per
+# crop at load 5 (3.5 s per 8 x 4 step, 14-20 s per 32 x 4 step); an idle machine is ~3.5x
+# faster (the demo test: 20 s idle, 77 s at load 8). The defaults: detector 3000 x 16 images
+# at 320 px ~ 11-12 h at load 4,
+# ~3.5 h idle; descriptor 8 x 100 steps ~ 3 h at load 5, ~1 h idle; synthesis of 3000 +
+# 400 images and 24 sequences ~15 min; evaluations, exports and 2 x 4 x 20 episodes ~15 min.
+# STEPS, BATCH, SIZE and REID_STEPS scale it linearly (SIZE quadratically).
 set -euo pipefail
 
 cd "$(dirname "$0")/.."
@@ -33,7 +38,8 @@ STEPS=${STEPS:-3000}            # detector optimiser steps
 BATCH=${BATCH:-16}
 SIZE=${SIZE:-320}               # training, evaluation and export input (multiple of 32)
 LR=${LR:-0.001}
-REID_EPOCHS=${REID_EPOCHS:-20}
+REID_EPOCHS=${REID_EPOCHS:-8}
+REID_STEPS=${REID_STEPS:-100}   # P x K batches (32 x 4 crops) per descriptor epoch
 EPISODES=${EPISODES:-20}        # per method and perception, smoke suite
 THREADS=${THREADS:-2}
 ZOO=${ZOO:-models/zoo}
@@ -91,8 +97,9 @@ print(f"held-out mAP@0.5 {100 * result.map50:.2f} %, mAP@0.5:0.95 {100 * result.
 EOF
 
 stamp "4. train the descriptor: $REID_EPOCHS epochs"
-$SP train reid --data "$OUT/data/reid" --out "$OUT/descriptor" --epochs "$REID_EPOCHS" \
-    --seed "$SEED" | tee -a "$OUT/zoo_summary.txt"
+printf 'data: %s\nsteps_per_epoch: %s\n' "$OUT/data/reid" "$REID_STEPS" > "$OUT/train_reid.yaml"
+$SP train reid --data "$OUT/data/reid" --config "$OUT/train_reid.yaml" --out "$OUT/descriptor" \
+    --epochs "$REID_EPOCHS" --seed "$SEED" | tee -a "$OUT/zoo_summary.txt"
 
 stamp "5. export (fp32 and fp16 detector, descriptor), verified against torch"
 mkdir -p "$OUT/export"

@@ -40,7 +40,7 @@ METHODS_DEFAULT = ("direct", "look_once", "hybrid", "hybrid_plus")  # all four
 class DemoConfig:
     """What ``strawpick demo`` runs; saved as ``demo_config.yaml`` beside its outputs.
 
-    The ``*_base`` counts are those of ``budget`` 1 (about 10 minutes on 2 CPU cores); every
+    The ``*_base`` counts are those of ``budget`` 1 (4-8 minutes on 2 shared CPU cores); every
     count is scaled by ``budget`` and rounded, with a floor of one (see :meth:`plan`).
     """
 
@@ -198,6 +198,7 @@ def _stage_detector(cfg: DemoConfig, out: Path, data: dict[str, Any], log: Log) 
     log(f"training {cfg_file.name}: {steps} steps of {cfg.batch} images at {cfg.net_size} px")
     result = train_detector(train)
     losses = [h["loss"] for h in result.history]
+    tenth = max(1, len(losses) // 10)  # a step's loss is noisy: means of the first/last tenth
     return {
         "source": "trained",
         "weights": str(result.last),
@@ -205,8 +206,9 @@ def _stage_detector(cfg: DemoConfig, out: Path, data: dict[str, Any], log: Log) 
         "steps": result.steps,
         "net_size": cfg.net_size,
         "batch": cfg.batch,
-        "first_loss": losses[0],
-        "last_loss": losses[-1],
+        "first_loss": float(np.mean(losses[:tenth])),
+        "last_loss": float(np.mean(losses[-tenth:])),
+        "loss_window": tenth,
         "seconds_per_step": float(np.mean([cfg.batch / h["images_per_s"] for h in result.history])),
     }
 

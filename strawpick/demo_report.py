@@ -89,8 +89,9 @@ def _detector(summary: Mapping[str, Any], out: Path) -> list[str]:
     if det["source"] == "trained":
         lines += [
             f"Trained {det['steps']} steps of {det['batch']} images at {det['net_size']} px "
-            f"({det['seconds_per_step']:.2f} s per step); loss {det['first_loss']:.3f} at the "
-            f"first step, {det['last_loss']:.3f} at the last. Checkpoint "
+            f"({det['seconds_per_step']:.2f} s per step); mean loss {det['first_loss']:.3f} "
+            f"over the first {det['loss_window']} steps, {det['last_loss']:.3f} over the last "
+            f"{det['loss_window']}. Checkpoint "
             f"`{_rel(det['weights'], out)}`, darknet weights "
             f"`{_rel(det['darknet_weights'], out)}`.",
             "",
