@@ -177,6 +177,25 @@ def test_stages_start_from_existing_artifacts(demo, tmp_path: Path) -> None:
     assert result.summary["sim"]["model"]["report"]["methods"]["hybrid"]["episodes"] == 1
 
 
+def test_darknet_weights_are_evaluated_and_exported(demo, tmp_path: Path) -> None:
+    cfg, first, _ = demo
+    cfg2 = DemoConfig(
+        out=tmp_path / "weights",
+        dataset=cfg.out / "data",
+        detector_weights=Path(first.summary["detector"]["darknet_weights"]),
+        descriptor_onnx=Path(first.summary["export"]["descriptor"]["path"]),
+        figures=False,
+        **{**TINY, "methods": ("look_once",)},
+    )
+    result = run_demo(cfg2, log=lambda _: None)
+    stages = ["data", "detector", "evaluation", "export", "sim oracle", "sim model", "total"]
+    assert list(result.summary["timings_s"]) == stages
+    # the darknet file holds the EMA weights the checkpoint's evaluation used: the same AP
+    assert result.summary["evaluation"]["ap50"] == first.summary["evaluation"]["ap50"]
+    assert result.summary["export"]["detector"]["passed"]
+    assert result.summary["export"]["descriptor"]["given"]
+
+
 def test_output_folder_must_be_new(demo) -> None:
     cfg, _, _ = demo
     with pytest.raises(FileExistsError, match="not empty"):
