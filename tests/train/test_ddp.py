@@ -54,20 +54,13 @@ def test_two_gloo_processes_equal_one_process(
     assert proc.returncode == 0, proc.stderr[-3000:]
     rank0 = torch.load(result / "rank0.pt", weights_only=True)
     rank1 = torch.load(result / "rank1.pt", weights_only=True)
-    single = train_detector(
-        TrainConfig(
-            cfg=cfg,
-            data=data,
-            out=tmp_path / "single",
-            max_batches=3,
-            workers=0,
-            progress=False,
-            tensorboard=False,
-            ema=False,
-            eval_every=100,
-            seed=3,
-        )
-    ).model.state_dict()
+    # the same intra-op thread count as the workers, so the float reductions run in one order
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        single = _train_single(cfg, data, tmp_path)
+    finally:
+        torch.set_num_threads(threads)
     for name, value in single.items():
         assert torch.equal(rank0[name], rank1[name]), name
         if value.dtype.is_floating_point and "running" not in name:
@@ -76,3 +69,19 @@ def test_two_gloo_processes_equal_one_process(
     start = Darknet(load_cfg(cfg)).state_dict()
     changed = sum(not torch.equal(start[k], v) for k, v in single.items() if "running" not in k)
     assert changed > 0
+
+
+def _train_single(cfg: Path, data: Path, tmp_path: Path) -> dict[str, torch.Tensor]:
+    config = TrainConfig(
+        cfg=cfg,
+        data=data,
+        out=tmp_path / "single",
+        max_batches=3,
+        workers=0,
+        progress=False,
+        tensorboard=False,
+        ema=False,
+        eval_every=100,
+        seed=3,
+    )
+    return train_detector(config).model.state_dict()
