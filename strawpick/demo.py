@@ -156,8 +156,9 @@ def hold_out_scenes(ds: Any, fraction: float, seed: int) -> Any:
     order = np.random.default_rng([seed, 0x5C3E]).permutation(len(groups))
     valid_groups = {groups[i] for i in order[:n_valid]}
     images = sorted(s.image for s in ds.samples)
-    valid = tuple(p for p in images if Path(p).stem.rsplit("_", 1)[0] in valid_groups)
-    train = tuple(p for p in images if p not in set(valid))
+    scene = {p: Path(p).stem.rsplit("_", 1)[0] for p in images}
+    valid = tuple(p for p in images if scene[p] in valid_groups)
+    train = tuple(p for p in images if scene[p] not in valid_groups)
     split = DetectionSet(ds.root, ds.class_names, ds.samples, {"train": train, "valid": valid})
     write_split(split, "yolo", overwrite=True)
     return split

@@ -93,6 +93,17 @@ def test_every_stage_ran_and_reported_progress(demo) -> None:
     assert load_yaml(DemoConfig, cfg.out / "demo_config.yaml") == cfg
 
 
+def test_held_out_images_are_whole_scenes(demo) -> None:
+    cfg, result, _ = demo
+    from strawpick.datasets import read_dataset
+
+    ds = read_dataset(cfg.out / "data" / "detection" / "yolo")
+    scenes = {k: {Path(p).stem.split("_")[0] for p in ds.splits[k]} for k in ("train", "valid")}
+    assert scenes["train"] and scenes["valid"] and not scenes["train"] & scenes["valid"]
+    assert len(ds.splits["train"]) + len(ds.splits["valid"]) == len(ds.samples)
+    assert result.summary["dataset"]["valid_images"] == len(ds.splits["valid"])
+
+
 def test_report_has_every_section_and_file(demo) -> None:
     cfg, result, _ = demo
     text = result.report.read_text()
