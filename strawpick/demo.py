@@ -452,7 +452,15 @@ def run_demo(cfg: DemoConfig, log: Log = print) -> DemoResult:
     preload_torch_stack()
     out = _new_folder(cfg.out)
     save_yaml(cfg, out / "demo_config.yaml")
+    threads = torch.get_num_threads()
     torch.set_num_threads(cfg.threads)
+    try:
+        return _run_stages(cfg, out, log)
+    finally:
+        torch.set_num_threads(threads)  # a library call leaves the process as it found it
+
+
+def _run_stages(cfg: DemoConfig, out: Path, log: Log) -> DemoResult:
     need_data = cfg.detector_onnx is None or cfg.descriptor_onnx is None
     names = ["data"] if need_data else []
     names += ["detector", "evaluation"] if cfg.detector_onnx is None else []

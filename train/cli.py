@@ -18,7 +18,7 @@ _EXPECTED = (ValueError, OSError, KeyError)  # ConfigError, CfgError, DatasetErr
 
 
 def _train_configure(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--cfg", type=Path, required=True, help="darknet cfg")
+    p.add_argument("--cfg", required=True, help="darknet cfg: a file or a bundled name")
     p.add_argument("--data", type=Path, required=True, help="dataset folder or obj.data")
     p.add_argument("--weights", type=Path, help="start: darknet .weights (partial ok) or .pt")
     p.add_argument("--cutoff", type=int, help="load only the first N layers of --weights")
@@ -52,13 +52,14 @@ def _yaml_mapping(path: Path) -> dict:
 
 def _train_run(args: argparse.Namespace) -> int:
     from strawpick.config import from_mapping
+    from strawpick.models.zoo import resolve_cfg
     from strawpick.train.config import TrainConfig
     from strawpick.train.detector import train_detector
 
     try:
         base = _yaml_mapping(args.config) if args.config else {}
         cli = {
-            "cfg": args.cfg,
+            "cfg": str(resolve_cfg(args.cfg)),
             "data": args.data,
             "weights": args.weights,
             "cutoff": args.cutoff,
@@ -89,7 +90,7 @@ def _train_run(args: argparse.Namespace) -> int:
 
 
 def _eval_configure(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--cfg", type=Path, required=True)
+    p.add_argument("--cfg", required=True, help="darknet cfg: a file or a bundled name")
     p.add_argument("--weights", type=Path, required=True, help=".pt checkpoint or .weights")
     p.add_argument("--data", type=Path, required=True)
     p.add_argument("--split", default="valid", help="split to evaluate (all images without one)")
@@ -100,12 +101,13 @@ def _eval_configure(p: argparse.ArgumentParser) -> None:
 
 
 def _eval_run(args: argparse.Namespace) -> int:
+    from strawpick.models.zoo import resolve_cfg
     from strawpick.train.config import EvalConfig
     from strawpick.train.evaluate import eval_detector
 
     try:
         config = EvalConfig(
-            cfg=args.cfg,
+            cfg=resolve_cfg(args.cfg),
             weights=args.weights,
             data=args.data,
             out=args.out,
