@@ -4,6 +4,7 @@ import importlib.util
 import json
 import pathlib
 import sys
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -16,7 +17,7 @@ from strawpick.runtime.calibration import save_extrinsic
 from strawpick.runtime.camera_recording import SessionRecorder
 from strawpick.runtime.onnx_meta import read_meta
 
-GOLDEN = "/work/shared/darknet/golden/micro-yolov4/"
+GOLDEN = str(Path(__file__).resolve().parents[1] / "fixtures" / "darknet" / "micro-yolov4") + "/"
 _spec = importlib.util.spec_from_file_location(
     "synthetic_scenes",
     pathlib.Path(__file__).parents[1] / "runtime" / "synthetic_scenes.py",

@@ -1,5 +1,7 @@
 """Detector export: parity with torch, metadata round trip, failing verification."""
 
+from pathlib import Path
+
 import numpy as np
 import onnx
 import pytest
@@ -15,7 +17,7 @@ from strawpick.preprocess import preprocess
 from strawpick.runtime.detector import DetectorConfig, OnnxDetector
 from strawpick.runtime.onnx_meta import ModelMeta, read_meta
 
-GOLDEN = "/work/shared/darknet/golden/micro-yolov4/"
+GOLDEN = str(Path(__file__).resolve().parents[1] / "fixtures" / "darknet" / "micro-yolov4") + "/"
 
 
 def micro() -> Darknet:

@@ -18,7 +18,7 @@ from strawpick.models.cfg import (
     read_sections,
 )
 
-SHARED_CFG = Path("/work/shared/darknet/cfg")
+SHARED_CFG = Path(__file__).resolve().parents[1] / "fixtures" / "darknet" / "cfg"
 FIXTURE = Path(__file__).resolve().parents[1] / "fixtures" / "darknet" / "micro-yolov4"
 CFG_NAMES = [
     "yolov4",
@@ -57,17 +57,13 @@ def test_sections_keep_their_line_numbers():
 
 @pytest.mark.parametrize("name", CFG_NAMES)
 def test_every_darknet_cfg_parses(name):
-    cfg = load_cfg(SHARED_CFG / f"{name}.cfg") if SHARED_CFG.exists() else None
-    if cfg is None:
-        pytest.skip("darknet reference cfgs not present")
+    cfg = load_cfg(SHARED_CFG / f"{name}.cfg")
     assert cfg.net.width > 0 and cfg.yolo_layers
     for y in cfg.yolo_layers:
         assert len(y.anchors) == y.num and all(0 <= m < y.num for m in y.mask)
 
 
 def test_yolov4_csp_uses_new_coords():
-    if not SHARED_CFG.exists():
-        pytest.skip("darknet reference cfgs not present")
     heads = load_cfg(SHARED_CFG / "yolov4-csp.cfg").yolo_layers
     assert [h.new_coords for h in heads] == [1, 1, 1]
     assert [h.scale_x_y for h in heads] == [2.0, 2.0, 2.0]

@@ -12,7 +12,20 @@ from strawpick.models.summary import layer_table, totals
 from strawpick.models.weights import load_darknet_weights
 from strawpick.models.yolo import decode, yolo_activation
 
-SHARED = Path("/work/shared/darknet")
+# darknet's own cfgs are copied into the fixtures; the 24 MB golden set stays in the shared
+# reference data beside the repository (../shared), or where this machine keeps it
+DARKNET_CFG = Path(__file__).resolve().parents[1] / "fixtures" / "darknet" / "cfg"
+SHARED = next(
+    (
+        p
+        for p in (
+            Path(__file__).resolve().parents[3] / "shared" / "darknet",
+            Path("/work/shared/darknet"),
+        )
+        if p.exists()
+    ),
+    Path("/work/shared/darknet"),
+)
 FIXTURES = Path(__file__).resolve().parents[1] / "fixtures" / "darknet"
 
 # darknet's own counts (conv layers, trainable params, .weights bytes) for its cfgs.
@@ -28,10 +41,7 @@ DARKNET_COUNTS = {
 
 
 def _shared_cfg(name: str) -> Path:
-    path = SHARED / "cfg" / f"{name}.cfg"
-    if not path.exists():
-        pytest.skip("darknet reference cfgs not present")
-    return path
+    return DARKNET_CFG / f"{name}.cfg"
 
 
 @pytest.mark.parametrize("name", sorted(DARKNET_COUNTS))

@@ -1,5 +1,7 @@
 """The ONNX Runtime detector against the torch detector, and its numpy decode against torch's."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import torch
@@ -20,7 +22,7 @@ from strawpick.runtime.detector import (
 )
 from strawpick.runtime.onnx_meta import HeadMeta, MetadataError
 
-GOLDEN = "/work/shared/darknet/golden/micro-yolov4/"
+GOLDEN = str(Path(__file__).resolve().parents[1] / "fixtures" / "darknet" / "micro-yolov4") + "/"
 
 
 def micro() -> Darknet:
