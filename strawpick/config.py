@@ -175,6 +175,23 @@ def from_mapping(cls: type[T], data: Mapping[str, Any] | None, source: str = "<c
         raise ConfigError(f"{source}: {exc}") from None
 
 
+def load_mapping(path: str | Path) -> dict[str, Any]:
+    """The raw top-level mapping of a YAML file, for merging with command-line flags before
+    :func:`from_mapping` validates the result; errors name the file."""
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: no such config file") from None
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path}: not valid YAML: {exc}") from None
+    if data is None:
+        return {}
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"{path}: expected a mapping at the top level, got {type(data).__name__}")
+    return dict(data)
+
+
 def load_yaml(cls: type[T], path: str | Path) -> T:
     """Read a YAML file into ``cls``; errors name the file and the key."""
     path = Path(path)

@@ -35,29 +35,14 @@ def _train_configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, help="data order, augmentation and initial weights")
 
 
-def _yaml_mapping(path: Path) -> dict:
-    """The raw mapping of a YAML file of TrainConfig fields (validated with the flags)."""
-    import yaml
-
-    from strawpick.config import ConfigError
-
-    try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{path}: not valid YAML: {exc}") from None
-    if not isinstance(data, dict):
-        raise ConfigError(f"{path}: expected a mapping of TrainConfig fields")
-    return data
-
-
 def _train_run(args: argparse.Namespace) -> int:
-    from strawpick.config import from_mapping
+    from strawpick.config import from_mapping, load_mapping
     from strawpick.models.zoo import resolve_cfg
     from strawpick.train.config import TrainConfig
     from strawpick.train.detector import train_detector
 
     try:
-        base = _yaml_mapping(args.config) if args.config else {}
+        base = load_mapping(args.config) if args.config else {}
         cli = {
             "cfg": str(resolve_cfg(args.cfg)),
             "data": args.data,

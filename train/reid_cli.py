@@ -26,11 +26,13 @@ def _configure(p: argparse.ArgumentParser) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from strawpick.config import ConfigError, from_mapping, load_yaml, to_mapping
+    from strawpick.config import ConfigError, from_mapping, load_mapping
     from strawpick.train.reid import ReidTrainConfig, train_reid
 
     try:
-        base = to_mapping(load_yaml(ReidTrainConfig, args.config)) if args.config else {}
+        # the file's own keys only, so that flags and the file combine (--data with a file
+        # that has no data key); the merged mapping is validated as a whole below
+        base = load_mapping(args.config) if args.config else {}
         cli = {
             "data": args.data,
             "out": args.out,

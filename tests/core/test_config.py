@@ -48,3 +48,19 @@ def test_yaml_round_trip(tmp_path):
     run = Run(method="direct", episodes=3, gripper=Gripper(0.03), seeds=(5, 6))
     path = save_yaml(run, tmp_path / "run.yaml")
     assert load_yaml(Run, path) == run
+
+
+def test_load_mapping_keeps_only_the_files_keys(tmp_path):
+    from strawpick.config import load_mapping
+
+    path = tmp_path / "partial.yaml"
+    path.write_text("episodes: 4\n")
+    # a partial file merges with flags, and the whole is validated afterwards
+    merged = {**load_mapping(path), "method": "direct"}
+    assert merged == {"episodes": 4, "method": "direct"}
+    assert from_mapping(Run, merged).episodes == 4
+    path.write_text("- 1\n- 2\n")
+    with pytest.raises(ConfigError, match="partial.yaml: expected a mapping"):
+        load_mapping(path)
+    with pytest.raises(ConfigError, match="no such config file"):
+        load_mapping(tmp_path / "missing.yaml")
