@@ -83,6 +83,8 @@ def _eval_configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--device", default="cpu")
     p.add_argument("--conf-thresh", type=float, default=0.005)
     p.add_argument("--confusion-conf", type=float, default=0.7)
+    p.add_argument("--width", type=int, help="network input width (default: the cfg's)")
+    p.add_argument("--height", type=int, help="network input height (default: the cfg's)")
 
 
 def _eval_run(args: argparse.Namespace) -> int:
@@ -100,6 +102,8 @@ def _eval_run(args: argparse.Namespace) -> int:
             device=args.device,
             conf_thresh=args.conf_thresh,
             confusion_conf=args.confusion_conf,
+            width=args.width,
+            height=args.height,
         )
         result, paths = eval_detector(config)
     except _EXPECTED as exc:
