@@ -117,6 +117,24 @@ def _labelled_images(labels: Path) -> list[np.ndarray]:
     return [read_rgb(dataset.root / s.image) for s in dataset.samples]
 
 
+def _write_reduced(
+    fp32: Path, out: Path, precision: str, calib_images: Path | None, n_calib: int, what: str
+) -> tuple[ModelMeta, ModelMeta]:
+    """Write ``fp32`` at ``precision`` to ``out`` with its metadata; (old meta, new meta)."""
+    meta = read_meta(fp32)
+    if precision == "fp16":
+        to_fp16(fp32, out)
+    elif precision == "int8":
+        if calib_images is None:
+            raise ExportError(f"int8 needs --calib-images DIR (images {what})")
+        to_int8(fp32, out, [read_rgb(p) for p in find_images(calib_images, n_calib)])
+    else:
+        raise ExportError(f"precision {precision!r} is not fp16 or int8")
+    new_meta = ModelMeta(**{**meta.__dict__, "precision": precision})
+    write_metadata(out, new_meta)
+    return meta, new_meta
+
+
 def quantise_detector(
     fp32: Path,
     out: Path,
@@ -126,17 +144,7 @@ def quantise_detector(
     log: Callable[[str], None] = print,
 ) -> ModelMeta:
     """Write the fp16 or int8 version of ``fp32`` at ``out`` and print the accuracy change."""
-    meta = read_meta(fp32)
-    if precision == "fp16":
-        to_fp16(fp32, out)
-    elif precision == "int8":
-        if calib_images is None:
-            raise ExportError("int8 needs --calib-images DIR (images from the training set)")
-        to_int8(fp32, out, [read_rgb(p) for p in find_images(calib_images, 64)])
-    else:
-        raise ExportError(f"precision {precision!r} is not fp16 or int8")
-    new_meta = ModelMeta(**{**meta.__dict__, "precision": precision})
-    write_metadata(out, new_meta)
+    meta, new_meta = _write_reduced(fp32, out, precision, calib_images, 64, "from the training set")
     if labels is not None:
         images, what = _labelled_images(labels), f"AP@0.5 on {labels}"
     else:
@@ -169,17 +177,7 @@ def quantise_descriptor(
     log: Callable[[str], None] = print,
 ) -> ModelMeta:
     """The fp16 or int8 descriptor; prints the cosine similarity of its features to fp32's."""
-    meta = read_meta(fp32)
-    if precision == "fp16":
-        to_fp16(fp32, out)
-    elif precision == "int8":
-        if calib_images is None:
-            raise ExportError("int8 needs --calib-images DIR (images with berries)")
-        to_int8(fp32, out, [read_rgb(p) for p in find_images(calib_images, 32)])
-    else:
-        raise ExportError(f"precision {precision!r} is not fp16 or int8")
-    new_meta = ModelMeta(**{**meta.__dict__, "precision": precision})
-    write_metadata(out, new_meta)
+    meta, new_meta = _write_reduced(fp32, out, precision, calib_images, 32, "with berries")
     images = synthetic_images(4, seed=7)
     a, b = OnnxDescriptor(fp32, providers="cpu"), OnnxDescriptor(out, providers="cpu")
     rng = np.random.default_rng(1)
