@@ -210,13 +210,12 @@ class PerceptionLoop:
 
 
 def perception_from_bundle(
-    folder: str | Path, camera: Camera, camera_to_arm: np.ndarray, clock: object = None
+    folder: str | Path, camera: Camera, camera_to_arm: np.ndarray
 ) -> PerceptionLoop:
     """The loop of a verified deployment bundle (:func:`strawpick.runtime.bundle.load_bundle`)
     on ``camera``, with ``camera_to_arm`` (4, 4) in place of the bundle's calibration.
 
-    ``clock`` is accepted for the simulated episode runner's call and not used: frames carry
-    their own timestamps, and the loop's compute time is not added to a simulated clock.
+    Frames carry their own timestamps; the simulated runner charges its fixed latency itself.
     """
     from dataclasses import replace
 

@@ -143,7 +143,7 @@ def _perception(
         )
     from strawpick.runtime.perception import perception_from_bundle  # the ONNX loop
 
-    loop = perception_from_bundle(task["model"], robot.camera, robot.camera_to_arm, robot.clock)
+    loop = perception_from_bundle(task["model"], robot.camera, robot.camera_to_arm)
     return FixedLatency(loop, robot.clock, suite.oracle.latency)
 
 
