@@ -38,7 +38,11 @@ def configure_onnx(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--dynamic-batch", action="store_true")
     parser.add_argument("--batch", type=int, default=1, help="the static batch size")
     parser.add_argument("--opset", type=int, default=18)
-    parser.add_argument("--resize", choices=("letterbox", "resize"), default="letterbox")
+    parser.add_argument(
+        "--resize",
+        choices=("letterbox", "resize"),
+        help="input geometry (default: as the cfg trains, [net] letter_box)",
+    )
     parser.add_argument("--names", type=Path, help="class names file (default: ripe, unripe)")
     parser.add_argument("--model-version", default="0")
     parser.add_argument("--train-config", type=Path, help="training YAML whose hash is recorded")

@@ -42,7 +42,8 @@ class ExportError(RuntimeError):
 
 @dataclass(frozen=True)
 class DetectorExportConfig:
-    """How to export a detector. input size None = the cfg's [net] width / height."""
+    """How to export a detector. input size None = the cfg's [net] width / height; resize None =
+    the geometry the cfg trains with (darknet's ``letter_box=1`` letterboxes, 0 resizes)."""
 
     input_width: int | None = None
     input_height: int | None = None
@@ -50,7 +51,7 @@ class DetectorExportConfig:
     dynamic_batch: bool = False
     batch_size: int = spec(1, lo=1, hi=1024, help="the static batch (dynamic_batch False)")
     opset: int = spec(DEFAULT_OPSET, lo=17, hi=23)
-    resize: Literal["letterbox", "resize"] = "letterbox"
+    resize: Literal["letterbox", "resize"] | None = None
     class_names: tuple[str, ...] = CLASS_NAMES
     model_version: str = "0"
     train_config_hash: str = ""
@@ -106,7 +107,7 @@ def detector_meta(model: Darknet, config: DetectorExportConfig) -> ModelMeta:
         input_height=height,
         output=config.output,
         class_names=tuple(config.class_names),
-        resize=config.resize,
+        resize=config.resize or ("letterbox" if model.net.letter_box else "resize"),
         heads=heads,
         nms_kind="diou" if model.heads[-1].nms_kind == "diounms" else "greedy",
         beta_nms=model.heads[-1].beta_nms,

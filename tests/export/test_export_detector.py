@@ -52,7 +52,8 @@ def test_metadata_round_trip(raw_export):
     meta = read_meta(result.path)
     assert meta == result.meta
     assert meta.class_names == ("ripe", "unripe")
-    assert (meta.input_width, meta.input_height, meta.resize) == (96, 64, "letterbox")
+    # the micro cfg has no letter_box: darknet trains it with a plain resize, so it exports so
+    assert (meta.input_width, meta.input_height, meta.resize) == (96, 64, "resize")
     assert [h.stride for h in meta.heads] == [8, 4]
     assert [h.scale_x_y for h in meta.heads] == [1.05, 1.2]
     assert meta.heads[0].anchors == ((81, 82), (135, 169), (344, 319))
