@@ -33,7 +33,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
         help="realsense | recording DIR | sim [KIND [SEED]]",
     )
     parser.add_argument("--bundle", type=Path, help="a deployment bundle (strawpick export bundle)")
-    parser.add_argument("--model", type=Path, help="a detector ONNX file (instead of --bundle)")
+    parser.add_argument(
+        "--model", type=Path, help="a detector ONNX file (default: the shipped models/zoo model)"
+    )
     parser.add_argument("--descriptor", type=Path, help="a descriptor ONNX file (with --model)")
     parser.add_argument("--calibration", type=Path, help="camera -> arm YAML (with --model)")
     parser.add_argument("--config", type=Path, help="perception YAML (with --model)")
@@ -140,11 +142,13 @@ def _loop(args: argparse.Namespace, camera: Any, sim_extrinsic: np.ndarray | Non
     from strawpick.runtime.descriptor import OnnxDescriptor
     from strawpick.runtime.detector import OnnxDetector
     from strawpick.runtime.perception import PerceptionConfig, PerceptionLoop
+    from strawpick.runtime.zoo import DESCRIPTOR, DETECTOR, shipped
 
     if args.bundle is not None:
         return perception_loop(load_bundle(args.bundle), camera)
-    if args.model is None:
-        raise SystemExit("strawpick perceive: give --bundle DIR or --model M.onnx")
+    # no model given: the project's own shipped detector and descriptor (models/zoo)
+    model = args.model or shipped(DETECTOR)
+    descriptor_path = args.descriptor or (None if args.model else shipped(DESCRIPTOR))
     if args.calibration is not None:
         extrinsic = load_extrinsic(args.calibration)
     elif sim_extrinsic is not None:
@@ -152,10 +156,10 @@ def _loop(args: argparse.Namespace, camera: Any, sim_extrinsic: np.ndarray | Non
     else:
         raise SystemExit("strawpick perceive: --model needs --calibration C.yaml (camera -> arm)")
     config = load_yaml(PerceptionConfig, args.config) if args.config else PerceptionConfig()
-    detector = OnnxDetector(args.model, config.detector)
+    detector = OnnxDetector(model, config.detector)
     descriptor = (
-        OnnxDescriptor(args.descriptor, config.descriptor_threads)
-        if args.descriptor and config.use_descriptor
+        OnnxDescriptor(descriptor_path, config.descriptor_threads)
+        if descriptor_path and config.use_descriptor
         else None
     )
     return PerceptionLoop(camera, detector, extrinsic, config, descriptor, detector.class_names)
