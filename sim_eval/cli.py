@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 from strawpick.cli import Command
 from strawpick.runtime.picking_config import METHODS
@@ -21,7 +22,10 @@ from strawpick.sim_eval.suites import PERCEPTIONS, available_suites
 
 def _configure(p: argparse.ArgumentParser) -> None:
     p.add_argument(
-        "--suite", required=True, help=f"a suite name ({', '.join(available_suites())}) or YAML"
+        "--suite",
+        required=True,
+        help=f"a suite name ({', '.join(available_suites())}), a YAML file, or 'all' (every "
+        "bundled suite but smoke, each into OUT/<suite>)",
     )
     p.add_argument(
         "--methods",
@@ -40,8 +44,6 @@ def _configure(p: argparse.ArgumentParser) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from strawpick.sim_eval.runner import evaluate
-
     methods = tuple(m.strip() for m in args.methods.split(",") if m.strip())
     unknown = [m for m in methods if m not in METHODS]
     if unknown or not methods:
@@ -53,12 +55,29 @@ def _run(args: argparse.Namespace) -> int:
     if args.episodes is not None and args.episodes < 1:
         print(f"--episodes: expected at least 1, got {args.episodes}", file=sys.stderr)
         return 2
+    suites = [args.suite]
+    if args.suite == "all":
+        suites = [name for name in available_suites() if name != "smoke"]
+    crashed = 0
+    for suite in suites:
+        out = str(Path(args.out) / suite) if args.suite == "all" else args.out
+        status = _run_suite(args, suite, methods, out)
+        if status == 130:
+            return status
+        crashed += status
+    return 1 if crashed else 0
+
+
+def _run_suite(args: argparse.Namespace, suite: str, methods: tuple[str, ...], out: str) -> int:
+    """One suite into ``out``; 1 when an episode crashed, 130 when interrupted, else 0."""
+    from strawpick.sim_eval.runner import evaluate
+
     try:
         result = evaluate(
-            args.suite,
+            suite,
             methods,
             args.perception,
-            args.out,
+            out,
             episodes=args.episodes,
             workers=args.workers,
             backend=args.backend,
@@ -69,7 +88,7 @@ def _run(args: argparse.Namespace) -> int:
         )
     except KeyboardInterrupt:
         print(
-            f"interrupted: the finished episodes are in {args.out}/episodes.jsonl; "
+            f"interrupted: the finished episodes are in {out}/episodes.jsonl; "
             "rerun the same command to resume",
             file=sys.stderr,
         )
