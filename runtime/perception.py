@@ -152,19 +152,19 @@ class PerceptionLoop:
         self.last = PerceptionStep(frame, detections, track_ids, loc, snapshot)
         return self.last
 
-    def _features(self, frame: RGBDFrame, detections: Detections) -> np.ndarray:
-        """(N, D) features; only the crops the tracker uses (tracked classes, confident enough)
-        go through the descriptor."""
+    def _features(self, frame: RGBDFrame, detections: Detections) -> np.ndarray | None:
+        """(N, D) features, or None to track without appearance (no descriptor, or nothing to
+        describe): the tracker then runs its motion-only cascade, which keeps identities far
+        better than constant features would. Only the crops the tracker uses (tracked classes,
+        confident enough) go through the descriptor."""
         tracked = np.isin(detections.classes, self.config.tracker.classes)
         tracked &= detections.scores >= self.config.tracker.min_confidence
-        if self.descriptor is None:
-            return np.ones((len(detections), 1), np.float32)
-        features = None
-        if tracked.any():
-            rows = self.descriptor.features(frame.color, detections.boxes_xyxy[tracked])
-            features = np.zeros((len(detections), rows.shape[1]), np.float32)
-            features[tracked] = rows
-        return features if features is not None else np.zeros((len(detections), 1), np.float32)
+        if self.descriptor is None or not tracked.any():
+            return None
+        rows = self.descriptor.features(frame.color, detections.boxes_xyxy[tracked])
+        features = np.zeros((len(detections), rows.shape[1]), np.float32)
+        features[tracked] = rows
+        return features
 
     def _berries(
         self, detections: Detections, track_ids: np.ndarray, loc: Localisation
