@@ -99,8 +99,9 @@ def _classes_match(args: argparse.Namespace, report: CheckReport) -> bool:
     if args.cfg is None:
         return True
     from strawpick.models.cfg import load_cfg
+    from strawpick.models.zoo import resolve_cfg
 
-    counts = {y.classes for y in load_cfg(args.cfg).yolo_layers}
+    counts = {y.classes for y in load_cfg(resolve_cfg(args.cfg)).yolo_layers}
     n = len(report.boxes_per_class)
     if counts == {n}:
         print(f"{args.cfg}: classes={n}, as in the dataset")
@@ -195,8 +196,10 @@ def _anchors_configure(p: argparse.ArgumentParser) -> None:
 def _anchors_run(args: argparse.Namespace) -> int:
     from strawpick.datasets.anchors import calc_anchors, write_cfg_anchors
     from strawpick.models.cfg import load_cfg
+    from strawpick.models.zoo import resolve_cfg
 
-    cfg = load_cfg(args.cfg)
+    cfg_file = resolve_cfg(args.cfg)  # a file, or a bundled cfg's name
+    cfg = load_cfg(cfg_file)
     ds = _read(args)
     used = "all images"
     if args.split != "all" and args.split in ds.splits:
@@ -211,7 +214,7 @@ def _anchors_run(args: argparse.Namespace) -> int:
     )
     print(f"anchors = {result.cfg_value(width)}")
     if args.out is not None:
-        print(f"wrote {write_cfg_anchors(args.cfg, args.out, result, width)}")
+        print(f"wrote {write_cfg_anchors(cfg_file, args.out, result, width)}")
     return 0
 
 
