@@ -141,15 +141,7 @@ def read_mot_txt(path: str | Path) -> MotRows:
         if values[4] < 0 or values[5] < 0 or values[0] < 1:
             raise MotFormatError(f"{path}:{lineno}: negative size or frame < 1 in {text!r}")
         rows.append(values[:9])
-    a = np.array(rows, dtype=np.float64).reshape(-1, 9)
-    return MotRows(
-        a[:, 0].astype(np.int64),
-        a[:, 1].astype(np.int64),
-        a[:, 2:6],
-        a[:, 6],
-        a[:, 7].astype(np.int64),
-        a[:, 8],
-    )
+    return _rows(rows)
 
 
 def write_mot_txt(path: str | Path, rows: MotRows, kind: str = "gt") -> Path:

@@ -194,14 +194,7 @@ def load_mapping(path: str | Path) -> dict[str, Any]:
 
 def load_yaml(cls: type[T], path: str | Path) -> T:
     """Read a YAML file into ``cls``; errors name the file and the key."""
-    path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: no such config file") from None
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{path}: not valid YAML: {exc}") from None
-    return from_mapping(cls, data, str(path))
+    return from_mapping(cls, load_mapping(path), str(path))
 
 
 def to_mapping(obj: Any) -> Any:
