@@ -22,9 +22,9 @@ berry, which lies in its centre plane). ``centre_behind_surface = 0`` is the pap
 reading: corners de-projected at the mean depth, box centred there; it places off-axis berries
 up to (2r/3)/z of their lateral offset too close to the optical axis.
 
-Everything is vectorised over boxes: the pixels of all boxes are gathered into one strip,
-converted to HSV and thresholded in one call each, and per-box pixel counts and depth sums are
-differences of one cumulative sum, so the cost follows the berries' pixel area (about 50k
+Everything is vectorised over boxes: per colour, the pixels of its boxes are sliced into one
+strip, converted to HSV and thresholded in one call each, and per-box pixel counts and depth
+sums are segment sums over the strip, so the cost follows the berries' pixel area (about 50k
 pixels for 30 berries) rather than the frame's.
 """
 
@@ -104,37 +104,39 @@ def pixel_ranges(boxes_xyxy: np.ndarray, width: int, height: int) -> np.ndarray:
     return r
 
 
-def colour_masks(
-    color_rgb: np.ndarray, config: LocalisationConfig
-) -> tuple[np.ndarray, np.ndarray]:
-    """(H, W, 3) uint8 RGB -> (red, green) (H, W) uint8 masks (1 = kept), step 1."""
+def colour_mask(color_rgb: np.ndarray, ripe: bool, config: LocalisationConfig) -> np.ndarray:
+    """(H, W, 3) uint8 RGB -> (H, W) bool, step 1: red pixels (ripe) or green ones (unripe)."""
     hsv = cv2.cvtColor(np.ascontiguousarray(color_rgb), cv2.COLOR_RGB2HSV)
     s, v = config.min_saturation, config.min_value
-    red = cv2.bitwise_or(
-        cv2.inRange(hsv, (0, s, v), (config.ripe_hue_max, 255, 255)),
-        cv2.inRange(hsv, (config.ripe_hue_min, s, v), (180, 255, 255)),
-    )
-    green = cv2.inRange(hsv, (config.unripe_hue_min, s, v), (config.unripe_hue_max, 255, 255))
-    return red // 255, green // 255
+    if ripe:
+        mask = cv2.bitwise_or(
+            cv2.inRange(hsv, (0, s, v), (config.ripe_hue_max, 255, 255)),
+            cv2.inRange(hsv, (config.ripe_hue_min, s, v), (180, 255, 255)),
+        )
+    else:
+        mask = cv2.inRange(hsv, (config.unripe_hue_min, s, v), (config.unripe_hue_max, 255, 255))
+    return mask > 0
 
 
-def box_pixel_indices(r: np.ndarray, width: int) -> tuple[np.ndarray, np.ndarray]:
-    """(N, 4) [u0, v0, u1, v1) -> flat pixel indices of every box, concatenated, and (N,)
-    pixel counts per box (boxes may overlap: shared pixels appear once per box)."""
+def gather_boxes(image: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(H, W[, C]) image and (N, 4) [u0, v0, u1, v1) -> the pixels of every box, row-major
+    and concatenated, (M[, C]), and (N,) pixel counts per box (boxes may overlap: shared
+    pixels appear once per box). Slices, not fancy indexing: a copy of the boxes' pixels."""
     counts = (r[:, 2] - r[:, 0]) * (r[:, 3] - r[:, 1])
-    parts = [
-        (np.arange(v0, v1)[:, None] * width + np.arange(u0, u1)[None, :]).ravel()
-        for u0, v0, u1, v1 in r
-    ]
-    flat = np.concatenate(parts) if parts else np.zeros(0, np.int64)
-    return flat, counts
+    parts = [image[v0:v1, u0:u1].reshape(-1, *image.shape[2:]) for u0, v0, u1, v1 in r]
+    if not parts:
+        return np.zeros((0, *image.shape[2:]), image.dtype), counts
+    return np.concatenate(parts), counts
 
 
 def _segment_sums(values: np.ndarray, counts: np.ndarray) -> np.ndarray:
-    """Sums of consecutive segments of ``values`` of lengths ``counts`` (0-length -> 0)."""
-    ends = np.cumsum(counts)
-    cumulative = np.concatenate([[0.0], np.cumsum(values, dtype=np.float64)])
-    return cumulative[ends] - cumulative[ends - counts]
+    """float64 sums of consecutive segments of ``values`` of lengths ``counts`` (empty -> 0)."""
+    sums = np.zeros(len(counts))
+    nonempty = counts > 0
+    if nonempty.any():
+        starts = (np.cumsum(counts) - counts)[nonempty]
+        sums[nonempty] = np.add.reduceat(values, starts, dtype=np.float64)
+    return sums
 
 
 def mean_depths(
@@ -149,26 +151,29 @@ def mean_depths(
     color_rgb: (H, W, 3) uint8. depth_m: (H, W) metres. boxes_xyxy: (N, 4) pixels. ripe: (N,)
     bool (red mask for True, green for False).
 
-    Only the pixels inside boxes are touched: they are gathered into one (1, M, 3) strip, which
-    is converted to HSV and thresholded in one call each, and per-box sums are differences of
-    one cumulative sum, so the cost grows with the berries' pixel area, not with the frame.
+    Only the pixels inside boxes are touched: per colour, the boxes' pixels are sliced into one
+    (1, M, 3) strip, converted to HSV and thresholded in one call each, and per-box sums are
+    segment sums over the strip, so the cost grows with the berries' pixel area, not the frame.
     """
     n = len(boxes_xyxy)
     h, w = depth_m.shape
-    if n == 0:
-        return np.zeros(0), np.zeros(0, np.int64), np.zeros(0, bool)
+    count = np.zeros(n)
+    total = np.zeros(n)
     r = pixel_ranges(boxes_xyxy, w, h)
-    flat, counts = box_pixel_indices(r, w)
-    strip = np.ascontiguousarray(color_rgb.reshape(-1, 3)[flat].reshape(1, -1, 3))
-    red, green = colour_masks(strip, config)
-    pixel_ripe = np.repeat(ripe, counts)
-    kept = np.where(pixel_ripe, red[0], green[0]).astype(bool)
-    d = depth_m.reshape(-1)[flat].astype(np.float64)
-    with np.errstate(invalid="ignore"):
-        kept &= (d >= config.min_depth) & (d <= config.max_depth)  # NaN compares False
-    count = _segment_sums(kept, counts)
-    total = _segment_sums(np.where(kept, d, 0.0), counts)
-    ok = (count >= config.min_pixels) & (count >= config.min_fraction * counts) & (count > 0)
+    color, depth = np.asarray(color_rgb), np.asarray(depth_m)
+    for colour in (True, False):
+        rows = np.flatnonzero(ripe == colour)
+        if len(rows) == 0:
+            continue
+        pixels, counts = gather_boxes(color, r[rows])
+        kept = colour_mask(pixels.reshape(1, -1, 3), colour, config)[0]
+        d = gather_boxes(depth, r[rows])[0]
+        with np.errstate(invalid="ignore"):
+            kept &= (d >= config.min_depth) & (d <= config.max_depth)  # NaN compares False
+        count[rows] = _segment_sums(kept, counts)
+        total[rows] = _segment_sums(np.where(kept, d, 0.0), counts)
+    area = (r[:, 2] - r[:, 0]) * (r[:, 3] - r[:, 1])
+    ok = (count >= config.min_pixels) & (count >= config.min_fraction * area) & (count > 0)
     mean = np.where(ok, total / np.maximum(count, 1.0), np.nan)
     return mean, count.astype(np.int64), ok
 
