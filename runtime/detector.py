@@ -34,6 +34,7 @@ from strawpick.preprocess import (
     preprocess,
 )
 from strawpick.runtime.decode import decode_heads, select_detections
+from strawpick.runtime.fp16 import upcast_fp16
 from strawpick.runtime.onnx_meta import MetadataError, ModelMeta, read_meta
 from strawpick.types import Detections
 
@@ -52,7 +53,9 @@ class DetectorConfig:
     providers: "auto" (TensorRT, CUDA when present, else CPU), "cpu", or a comma list.
     allow_spinning: ONNX Runtime's worker threads busy-wait after a run; off by default
     because on a robot computer the cores are shared (tracker, controller, camera), where
-    spinning slowed yolov4-tiny from ~150 to ~220 ms median on this loaded 2-core machine."""
+    spinning slowed yolov4-tiny from ~150 to ~220 ms median on this loaded 2-core machine.
+    upcast_fp16_on_cpu: run an fp16 file in fp32 when only the CPU provider runs it
+    (``runtime/fp16.py``)."""
 
     conf_threshold: float = spec(0.7, lo=0.0, hi=1.0)
     iou_threshold: float = spec(0.45, lo=0.0, hi=1.0)
@@ -62,6 +65,7 @@ class DetectorConfig:
     providers: str = "auto"
     exact_preprocess: bool = False
     allow_spinning: bool = False
+    upcast_fp16_on_cpu: bool = True
 
     def __post_init__(self) -> None:
         check_range(self)
@@ -82,16 +86,29 @@ def choose_providers(request: str) -> list[str]:
 
 
 def make_session(
-    path: str | Path, threads: int, graph: str, providers: str, spinning: bool = False
+    path: str | Path,
+    threads: int,
+    graph: str,
+    providers: str,
+    spinning: bool = False,
+    upcast_fp16_on_cpu: bool = True,
 ) -> ort.InferenceSession:
-    """An InferenceSession with the runtime's thread and optimisation settings."""
+    """An InferenceSession with the runtime's thread and optimisation settings.
+
+    On the CPU provider alone an fp16 model runs in fp32 (``runtime/fp16.py``: ONNX Runtime's
+    CPU fp16 path is slower), unless ``upcast_fp16_on_cpu`` is False.
+    """
     options = ort.SessionOptions()
     options.add_session_config_entry("session.intra_op.allow_spinning", "1" if spinning else "0")
     options.intra_op_num_threads = threads
     options.inter_op_num_threads = 1
     options.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
     options.graph_optimization_level = GRAPH_LEVELS[graph]
-    return ort.InferenceSession(str(path), options, providers=choose_providers(providers))
+    chosen = choose_providers(providers)
+    model: str | bytes = str(path)
+    if upcast_fp16_on_cpu and chosen == ["CPUExecutionProvider"]:
+        model = upcast_fp16(path) or model
+    return ort.InferenceSession(model, options, providers=chosen)
 
 
 def fast_preprocess(image_rgb: np.ndarray, info: LetterboxInfo) -> np.ndarray:
@@ -124,7 +141,12 @@ class OnnxDetector:
         self.config = config or DetectorConfig()
         c = self.config
         self.session = make_session(
-            path, c.intra_op_threads, c.graph_optimization, c.providers, c.allow_spinning
+            path,
+            c.intra_op_threads,
+            c.graph_optimization,
+            c.providers,
+            c.allow_spinning,
+            c.upcast_fp16_on_cpu,
         )
         self.meta: ModelMeta = read_meta(self.session)
         if self.meta.kind != "detector":
