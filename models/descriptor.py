@@ -27,6 +27,7 @@ output (B, 128) unit-norm features, compared by cosine distance in the tracker.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import torch
@@ -39,9 +40,17 @@ from strawpick.config import check_range, spec
 @dataclass(frozen=True)
 class DescriptorConfig:
     """input_hw: (height, width) pixels of a crop (the paper resized its berry crops to 128x256,
-    read as 256 high and 128 wide). dropout: drop probability (the original keeps 0.6)."""
+    read as 256 high and 128 wide). width: channels of the stem and first stage; the later
+    stages have 2x and 4x (the original's 32). dropout: drop probability (the original keeps
+    0.6).
+
+    The cost per crop scales with height x width x width**2: the original (128x64, width 32) is
+    about 330 M multiply-adds; the berry-sized ``input_hw=(32, 32), width=8`` about 1/130 of it,
+    for the loop's budget at 30 berries (docs/tracking.md, "A descriptor for the robot").
+    """
 
     input_hw: tuple[int, int] = spec((128, 64), unit="px", lo=16, hi=1024)
+    width: int = spec(32, lo=4, hi=256)
     feature_dim: int = spec(128, lo=8, hi=4096)
     dropout: float = spec(0.4, lo=0.0, hi=0.95)
 
@@ -120,25 +129,25 @@ class Descriptor(nn.Module):
         super().__init__()
         self.config = config or DescriptorConfig()
         h, w = self.config.input_hw
-        d = self.config.dropout
-        self.stem = nn.Sequential(ConvBNELU(3, 32), ConvBNELU(32, 32))
+        d, c = self.config.dropout, self.config.width
+        self.stem = nn.Sequential(ConvBNELU(3, c), ConvBNELU(c, c))
         self.pool = nn.MaxPool2d(3, 2, padding=1)
         self.blocks = nn.Sequential(
-            ResidualBlock(32, 32, d, is_first=True),
-            ResidualBlock(32, 32, d),
-            ResidualBlock(32, 64, d),
-            ResidualBlock(64, 64, d),
-            ResidualBlock(64, 128, d),
-            ResidualBlock(128, 128, d),
+            ResidualBlock(c, c, d, is_first=True),
+            ResidualBlock(c, c, d),
+            ResidualBlock(c, 2 * c, d),
+            ResidualBlock(2 * c, 2 * c, d),
+            ResidualBlock(2 * c, 4 * c, d),
+            ResidualBlock(4 * c, 4 * c, d),
         )
         for _ in range(3):  # pool and two strided blocks
             h, w = _out_size(h), _out_size(w)
         self.dropout = nn.Dropout(d)
-        self.fc = nn.Linear(128 * h * w, self.config.feature_dim, bias=False)
+        self.fc = nn.Linear(4 * c * h * w, self.config.feature_dim, bias=False)
         self.fc_norm = ShiftBatchNorm(self.config.feature_dim)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        x = self.blocks(self.pool(self.stem(x)))  # (B, 128, H/8, W/8)
+        x = self.blocks(self.pool(self.stem(x)))  # (B, 4 width, H/8, W/8)
         x = self.dropout(torch.flatten(x, 1))
         x = F.elu(self.fc_norm(self.fc(x)))  # (B, feature_dim)
         return F.normalize(x, dim=1, eps=1e-8)
@@ -147,14 +156,27 @@ class Descriptor(nn.Module):
 class CosineSoftmax(nn.Module):
     """The cosine softmax classifier: logits = kappa * <f, w_c / |w_c|>, kappa = softplus(s).
 
-    s starts at 0 and is learned; :meth:`penalty` is its small L2 penalty (the original's
-    0.1 weight, TF's l2_loss halving). Used in training only; the tracker needs the features.
+    s is learned; :meth:`penalty` is its small L2 penalty (the original's 0.1 weight, TF's
+    l2_loss halving). The original starts at s = 0 (kappa = log 2 ~ 0.69), from where Adam at
+    1e-3 raises kappa by about 1 per 1,000 steps: right for its 100k-step runs, while a run of a
+    few thousand steps spends them near a uniform softmax; ``kappa_init`` starts higher. Used in
+    training only; the tracker needs the features.
     """
 
-    def __init__(self, feature_dim: int, num_classes: int, scale_l2: float = 0.1) -> None:
+    def __init__(
+        self,
+        feature_dim: int,
+        num_classes: int,
+        scale_l2: float = 0.1,
+        kappa_init: float = math.log(2.0),
+    ) -> None:
         super().__init__()
+        if kappa_init <= 0:
+            raise ValueError(f"CosineSoftmax: kappa_init must be > 0, got {kappa_init}")
         self.weight = nn.Parameter(torch.randn(num_classes, feature_dim) * 1e-3)
-        self.scale = nn.Parameter(torch.zeros(()))
+        # softplus^-1(k) = log(exp(k) - 1), written stably for large k
+        s0 = kappa_init + math.log(-math.expm1(-kappa_init))
+        self.scale = nn.Parameter(torch.tensor(s0, dtype=torch.float32))
         self.scale_l2 = scale_l2
 
     @property

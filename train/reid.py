@@ -53,6 +53,9 @@ class ReidTrainConfig:
     crops_per_identity: int = spec(4, lo=1, hi=1024, help="K")
     steps_per_epoch: int = spec(0, lo=0, help="0: crops / (P K), at least 1")
     lr: float = spec(1e-3, lo=0.0, hi=1.0)
+    kappa_init: float = spec(
+        0.6931471805599453, lo=1e-3, hi=100.0, help="cosine softmax scale at the start (log 2)"
+    )
     flip: bool = True
     jitter: float = spec(0.2, lo=0.0, hi=1.0, help="brightness/contrast/saturation range")
     validation_fraction: float = spec(0.15, lo=0.0, hi=0.9, help="for a flat identity set")
@@ -212,7 +215,9 @@ def train_reid(cfg: ReidTrainConfig) -> ReidTrainResult:
         splits.get("validation", IdentitySet(cfg.data, {})), cfg.max_queries
     )
     model = Descriptor(cfg.descriptor).to(device)
-    classifier = CosineSoftmax(cfg.descriptor.feature_dim, len(names)).to(device)
+    classifier = CosineSoftmax(
+        cfg.descriptor.feature_dim, len(names), kappa_init=cfg.kappa_init
+    ).to(device)
     optimizer = torch.optim.Adam([*model.parameters(), *classifier.parameters()], lr=cfg.lr)
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)

@@ -54,3 +54,27 @@ def test_cosine_softmax_logits():
 def test_bad_config_is_refused():
     with pytest.raises(ValueError, match="dropout"):
         DescriptorConfig(dropout=1.5)
+
+
+def test_width_scales_every_stage_and_the_dense_layer():
+    net = Descriptor(DescriptorConfig(input_hw=(32, 32), width=8))
+    assert count_parameters(net.stem) == (27 * 8 + 8) + (9 * 8 * 8 + 8)
+    assert count_parameters(net.blocks[4]) == 16 + 9 * 16 * 32 + 32 + 9 * 32 * 32 + 32 + 16 * 32
+    # 32 -> 16 (pool) -> 8 -> 4: 4 x 4 cells of 32 channels
+    assert count_parameters(net.fc) == 4 * 4 * 32 * 128
+    with torch.no_grad():
+        f = net.eval()(torch.rand(3, 3, 32, 32))
+    assert f.shape == (3, 128)
+    torch.testing.assert_close(f.norm(dim=1), torch.ones(3))
+
+
+@pytest.mark.parametrize("kappa", [0.05, 0.6931471805599453, 10.0, 60.0])
+def test_cosine_softmax_starts_at_kappa_init(kappa):
+    clf = CosineSoftmax(4, 3, kappa_init=kappa)
+    assert float(clf.kappa.detach()) == pytest.approx(kappa, rel=1e-5)
+
+
+def test_cosine_softmax_default_start_is_the_original():
+    assert float(CosineSoftmax(4, 3).scale.detach()) == pytest.approx(0.0, abs=1e-6)
+    with pytest.raises(ValueError, match="kappa_init"):
+        CosineSoftmax(4, 3, kappa_init=0.0)

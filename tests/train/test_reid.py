@@ -2,6 +2,7 @@
 checkpoints load with weights_only and resume; logs are written."""
 
 import csv
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -128,3 +129,13 @@ def test_unknown_or_missing_device_is_refused(identities, tmp_path):
     if not torch.cuda.is_available():
         with pytest.raises(ValueError, match="no CUDA device"):
             train_reid(config(identities.root, tmp_path, device="cuda"))
+
+
+def test_kappa_init_sets_the_classifier_scale_and_width_is_saved(identities, tmp_path):
+    small = DescriptorConfig(input_hw=(32, 32), width=8)
+    cfg = config(identities.root, tmp_path, epochs=1, steps_per_epoch=1, kappa_init=12.0)
+    result = train_reid(replace(cfg, descriptor=small))
+    # one Adam step at lr 1e-3 moves the scale by about lr: kappa stays near its start
+    assert result.history[0]["kappa"] == pytest.approx(12.0, abs=0.01)
+    model = load_descriptor(result.last)
+    assert model.config == small
