@@ -39,7 +39,7 @@ INTR = Intrinsics(640, 480, 615.0, 615.0, 320.0, 240.0)
 CACHE = Path(os.environ.get("STRAWPICK_BENCH_CACHE", "/tmp/strawpick-bench"))
 
 
-def export_models(size: int) -> dict[str, Path]:
+def export_models(size: int, descriptor_hw: tuple[int, int], descriptor_width: int) -> dict:
     """ONNX files of both bundled cfgs at ``size`` and the descriptor (cached)."""
     import torch
 
@@ -50,7 +50,7 @@ def export_models(size: int) -> dict[str, Path]:
         export_detector,
     )
     from strawpick.models.darknet import Darknet
-    from strawpick.models.descriptor import Descriptor
+    from strawpick.models.descriptor import Descriptor, DescriptorConfig
     from strawpick.models.zoo import resolve_cfg
 
     CACHE.mkdir(parents=True, exist_ok=True)
@@ -64,17 +64,20 @@ def export_models(size: int) -> dict[str, Path]:
             with contextlib.redirect_stdout(io.StringIO()):
                 export_detector(model, path, config)
         paths[name] = path
-    path = CACHE / "descriptor-128x64.onnx"
+    (h, w), c = descriptor_hw, descriptor_width
+    path = CACHE / f"descriptor-{h}x{w}-w{c}.onnx"
     if not path.exists():
         torch.manual_seed(0)
-        export_descriptor(
-            Descriptor().eval(),
-            path,
-            DescriptorExportConfig(),
-            input_width=64,
-            input_height=128,
-            feature_dim=128,
-        )
+        model = Descriptor(DescriptorConfig(input_hw=(h, w), width=c)).eval()
+        with contextlib.redirect_stdout(io.StringIO()):
+            export_descriptor(
+                model,
+                path,
+                DescriptorExportConfig(),
+                input_width=w,
+                input_height=h,
+                feature_dim=128,
+            )
     paths["descriptor"] = path
     return paths
 
@@ -198,6 +201,12 @@ def main() -> None:
     parser.add_argument("--models", default="yolov4-tiny-strawberry,yolov4-strawberry")
     parser.add_argument("--out", type=Path, default=Path("benchmarks/out/perception.png"))
     parser.add_argument(
+        "--descriptor",
+        default="32x32x8",
+        help="descriptor architecture HxWxWIDTH: 32x32x8 is the shipped berry descriptor, "
+        "128x64x32 the original cosine metric learning network",
+    )
+    parser.add_argument(
         "--appearance",
         choices=("on", "off", "both"),
         default="both",
@@ -205,7 +214,9 @@ def main() -> None:
     )
     args = parser.parse_args()
     set_runtime_threads(1)  # BLAS: the tracker's small matrices (runtime/threads.py)
-    paths = export_models(args.size)
+    h, w, c = (int(v) for v in args.descriptor.split("x"))
+    paths = export_models(args.size, (h, w), c)
+    print(f"detector input {args.size}x{args.size}; descriptor {h}x{w} crops, width {c}")
     rows = []
     print(
         f"{'model':<36} {'N':>3} {'FPS':>6} {'detect':>8} {'(net)':>7} {'describe':>9} "

@@ -4,7 +4,8 @@
     detector   train yolov4-tiny-strawberry for a fixed number of steps, evaluate AP@0.5
     descriptor train the Deep SORT appearance descriptor for a fixed number of epochs
     export     both networks to ONNX, verified against torch, and the deployment bundle
-    sim        the simulated picking evaluation with model perception beside oracle perception
+    sim        the simulated picking evaluation with oracle perception, with the demo's own
+               models, and with the models the project ships (``models/zoo``; ``--no-shipped``)
     report     one Markdown report (``report.md`` + ``summary.json``) in ``--out``
 
 This is the one library module besides the CLI that composes every layer, so every other
@@ -32,6 +33,7 @@ import numpy as np
 
 from strawpick.cli import Command
 from strawpick.config import ConfigError, check_range, save_yaml, spec, to_mapping
+from strawpick.demo_export import shipped_bundle, stage_export
 
 METHODS_DEFAULT = ("direct", "look_once", "hybrid", "hybrid_plus")  # all four
 
@@ -71,6 +73,7 @@ class DemoConfig:
     detector_onnx: Path | None = None
     descriptor_weights: Path | None = None
     descriptor_onnx: Path | None = None
+    shipped: bool = spec(True, help="also evaluate the shipped models (models/zoo)")
     figures: bool = True
     progress: bool = True
 
@@ -274,107 +277,14 @@ def _stage_descriptor(cfg: DemoConfig, out: Path, data: dict[str, Any], log: Log
     }
 
 
-def _parity(result: Any) -> dict[str, Any]:
-    r = result.report
-    return {
-        "path": str(result.path),
-        "bytes": result.path.stat().st_size,
-        "max_abs_diff": float(r.max_abs_diff),
-        "tolerance": float(r.tolerance),
-        "agree": bool(r.boxes_equal),
-        "boxes": int(sum(r.n_boxes)),
-        "inputs": result.inputs_source,
-        "passed": bool(r.ok),
-    }
-
-
-def _stage_export(
-    cfg: DemoConfig, out: Path, data: dict | None, det: dict | None, desc: dict | None, log: Log
-) -> dict[str, Any]:
-    """ONNX of both networks, each verified against torch, and the deployment bundle."""
-    from strawpick.export.bundle import make_bundle
-    from strawpick.runtime.calibration import save_extrinsic
-    from strawpick.sim_eval.rig import CameraConfig
-
-    folder = out / "export"
-    folder.mkdir(parents=True, exist_ok=True)
-    images = Path(data["root"]) / "detection" / "yolo" / "images" if data else None
-    info: dict[str, Any] = {}
-    detector = Path(cfg.detector_onnx) if cfg.detector_onnx else folder / "detector.onnx"
-    if det is not None:
-        info["detector"] = _export_detector(cfg, det["weights"], detector, images, log)
-    else:
-        info["detector"] = {"path": str(detector), "given": True}
-    descriptor = Path(cfg.descriptor_onnx) if cfg.descriptor_onnx else folder / "descriptor.onnx"
-    if desc is not None:
-        info["descriptor"] = _export_descriptor(desc["weights"], descriptor, images, log)
-    else:
-        info["descriptor"] = {"path": str(descriptor), "given": True}
-    calibration = save_extrinsic(CameraConfig().camera_to_arm, folder / "calibration.yaml")
-    perception = _perception_config(cfg, folder)
-    bundle = make_bundle(out / "bundle", detector, calibration, descriptor, perception)
-    info["bundle"] = str(bundle.folder)
-    return info
-
-
-def _export_detector(
-    cfg: DemoConfig, weights: str, path: Path, images: Path | None, log: Log
+def _stage_sim(
+    cfg: DemoConfig, out: Path, perception: str, bundle: str | None, label: str | None = None
 ) -> dict:
-    from strawpick import CLASS_NAMES
-    from strawpick.export.onnx_export import DetectorExportConfig
-    from strawpick.export.pipeline import export_and_verify_detector
-    from strawpick.export.sources import load_detector_source
-
-    source = load_detector_source(cfg.cfg, weights, cfg.seed)
-    config = DetectorExportConfig(
-        input_width=cfg.net_size,
-        input_height=cfg.net_size,
-        class_names=tuple(source.class_names or CLASS_NAMES),
-        model_version=f"demo-seed{cfg.seed}",
-        train_config_hash=source.train_config_hash,
-    )
-    return _parity(export_and_verify_detector(source.model, path, config, images, log=log))
-
-
-def _export_descriptor(weights: str, path: Path, images: Path | None, log: Log) -> dict:
-    from strawpick.export.onnx_export import DescriptorExportConfig
-    from strawpick.export.pipeline import export_and_verify_descriptor
-    from strawpick.export.sources import load_descriptor_source
-
-    model, train_hash, _ = load_descriptor_source(weights)
-    height, width = model.config.input_hw
-    config = DescriptorExportConfig(dynamic_batch=True, train_config_hash=train_hash)
-    result = export_and_verify_descriptor(
-        model,
-        path,
-        config,
-        input_width=width,
-        input_height=height,
-        feature_dim=model.config.feature_dim,
-        images=images,
-        log=log,
-    )
-    return _parity(result)
-
-
-def _perception_config(cfg: DemoConfig, folder: Path) -> Path | None:
-    """perception.yaml with the demo's confidence threshold (None: the runtime defaults)."""
-    from dataclasses import replace
-
-    from strawpick.runtime.perception import PerceptionConfig
-
-    default = PerceptionConfig()
-    if cfg.conf_threshold == default.detector.conf_threshold:
-        return None
-    detector = replace(default.detector, conf_threshold=cfg.conf_threshold)
-    return save_yaml(replace(default, detector=detector), folder / "perception.yaml")
-
-
-def _stage_sim(cfg: DemoConfig, out: Path, perception: str, bundle: str | None) -> dict:
-    """The suite with ``perception`` for every method; the runner's report, summarised."""
+    """The suite with ``perception`` for every method into ``sim/<label>``; the runner's
+    report, summarised."""
     from strawpick.sim_eval.runner import evaluate
 
-    folder = out / "sim" / perception
+    folder = out / "sim" / (label or perception)
     ev = evaluate(
         cfg.suite,
         cfg.methods,
@@ -465,7 +375,7 @@ def _run_stages(cfg: DemoConfig, out: Path, log: Log) -> DemoResult:
     names = ["data"] if need_data else []
     names += ["detector", "evaluation"] if cfg.detector_onnx is None else []
     names += ["descriptor"] if cfg.descriptor_onnx is None else []
-    names += ["export", "sim oracle", "sim model"]
+    names += ["export", "sim oracle", "sim model"] + (["sim shipped"] if cfg.shipped else [])
     summary: dict[str, Any] = {
         "config": to_mapping(cfg),
         "plan": cfg.plan(),
@@ -485,12 +395,18 @@ def _run_stages(cfg: DemoConfig, out: Path, log: Log) -> DemoResult:
         assert data is not None
         desc = stages.run("descriptor", lambda: _stage_descriptor(cfg, out, data, log))
     summary.update(dataset=data, detector=det, descriptor=desc)
-    export = stages.run("export", lambda: _stage_export(cfg, out, data, det, desc, log))
+    export = stages.run("export", lambda: stage_export(cfg, out, data, det, desc, log))
     summary["export"] = export
     summary["sim"] = {
         "oracle": stages.run("sim oracle", lambda: _stage_sim(cfg, out, "oracle", None)),
         "model": stages.run("sim model", lambda: _stage_sim(cfg, out, "model", export["bundle"])),
     }
+    if cfg.shipped:
+        export["shipped_bundle"] = shipped_bundle(cfg, out)
+        summary["sim"]["shipped"] = stages.run(
+            "sim shipped",
+            lambda: _stage_sim(cfg, out, "model", export["shipped_bundle"], "shipped"),
+        )
     summary["timings_s"]["total"] = round(time.perf_counter() - stages.t0, 2)
     summary["machine_after"] = _machine()
     from strawpick.demo_report import write_report
@@ -515,6 +431,9 @@ def _configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--descriptor-weights", type=Path, help="descriptor .pt: no training")
     p.add_argument("--descriptor-onnx", type=Path, help="an exported descriptor")
     p.add_argument("--config", type=Path, help="YAML of DemoConfig fields (flags override)")
+    p.add_argument(
+        "--no-shipped", action="store_true", help="no evaluation of the shipped models (models/zoo)"
+    )
     p.add_argument("--no-figures", action="store_true", help="no simulation PNG figures")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
 
@@ -540,6 +459,8 @@ def demo_config(args: argparse.Namespace) -> DemoConfig:
         values["methods"] = [m.strip() for m in args.methods.split(",") if m.strip()]
     if args.no_figures:
         values["figures"] = False
+    if args.no_shipped:
+        values["shipped"] = False
     if args.quiet:
         values["progress"] = False
     values = {k: str(v) if isinstance(v, Path) else v for k, v in values.items() if v is not None}

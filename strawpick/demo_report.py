@@ -168,37 +168,64 @@ def _episodes(body: Mapping[str, Any]) -> str:
     )
 
 
+PERCEPTION_LABELS = {
+    "model": "demo's models",
+    "shipped": "shipped models",
+    "oracle": "oracle",
+}
+
+
+def _perceptions(sims: Mapping[str, Any]) -> list[str]:
+    """The evaluated perceptions, in the report's order (the demo's own models first)."""
+    return [p for p in PERCEPTION_LABELS if p in sims]
+
+
 def _sim(summary: Mapping[str, Any], out: Path) -> list[str]:
+    """One row per method and perception: the paper's Table 1 rates and the cycle times."""
     sims = summary["sim"]
-    cols = [(p, m) for m in summary["config"]["methods"] for p in ("model", "oracle")]
-    header = ("", *(f"{m} ({p})" for p, m in cols))
-    rows = [("Episodes", *(_episodes(sims[p]["report"]["methods"][m]) for p, m in cols))]
-    for key, label in SIM_ROWS:
-        rows.append(
-            (label, *(_cell(sims[p]["report"]["methods"][m]["table1"][key]) for p, m in cols))
-        )
-    for key, label in (("cycle_success", "successes"), ("cycle_failure", "failures")):
-        cells = []
-        for p, m in cols:
-            c = sims[p]["report"]["methods"][m]["table1"][key]
-            cells.append("n/a" if c["mean_s"] is None else f"{c['mean_s']:.1f} s (n={c['n']})")
-        rows.append((f"Cycle time, {label}", *cells))
-    crashed = ", ".join(f"{p} {sims[p]['crashed']}" for p in ("model", "oracle"))
+    perceptions = _perceptions(sims)
+    header = (
+        "Method (perception)",
+        "Episodes",
+        *(label for _, label in SIM_ROWS),
+        "Cycle, successes",
+        "Cycle, failures",
+    )
+    rows = []
+    for m in summary["config"]["methods"]:
+        for p in perceptions:
+            body = sims[p]["report"]["methods"][m]
+            cycles = []
+            for key in ("cycle_success", "cycle_failure"):
+                c = body["table1"][key]
+                cycles.append("n/a" if c["mean_s"] is None else f"{c['mean_s']:.1f} s (n={c['n']})")
+            rows.append(
+                (
+                    f"{m} ({PERCEPTION_LABELS[p]})",
+                    _episodes(body),
+                    *(_cell(body["table1"][key]) for key, _ in SIM_ROWS),
+                    *cycles,
+                )
+            )
+    crashed = ", ".join(f"{PERCEPTION_LABELS[p]} {sims[p]['crashed']}" for p in perceptions)
     lines = [
         "## Simulated picking",
         "",
         f"Suite `{summary['config']['suite']}`, {summary['plan']['episodes']} episodes per method "
         f"and perception, the same scenes for all; success rates with 95% Wilson intervals "
         f"(episodes crashed: {crashed}). An episode whose target perception never detected is "
-        "not an attempt: it is counted in the first row, not in the rates.",
+        "not an attempt: it is counted in the episodes column, not in the rates. The demo's "
+        "models are those this run trained; the shipped models are those of `models/zoo` "
+        "(its MODEL_CARD.md), trained for longer by the same pipeline.",
         "",
         *_table(header, rows),
         *_failures(sims, summary["config"]["methods"]),
     ]
-    for p in ("model", "oracle"):
+    for p in perceptions:
         folder = Path(sims[p]["dir"])
-        lines += [f"Full {p} report: `{_rel(folder / 'report.md', out)}`.", ""]
-        lines += [f"![{p} {name}]({_rel(folder / name, out)})" for name in sims[p]["figures"]]
+        label = PERCEPTION_LABELS[p]
+        lines += [f"Full report, {label}: `{_rel(folder / 'report.md', out)}`.", ""]
+        lines += [f"![{label} {name}]({_rel(folder / name, out)})" for name in sims[p]["figures"]]
         lines += [""]
     return lines
 
@@ -206,14 +233,14 @@ def _sim(summary: Mapping[str, Any], out: Path) -> list[str]:
 def _failures(sims: Mapping[str, Any], methods: Sequence[str]) -> list[str]:
     """Failure reasons (Table 2 codes) summed over the steps, per method and perception."""
     rows = []
-    for p in ("model", "oracle"):
-        for m in methods:
+    for m in methods:
+        for p in _perceptions(sims):
             counts: dict[str, int] = {}
             for step in sims[p]["report"]["methods"][m]["table2"].values():
                 for reason, v in step["reasons"].items():
                     counts[reason] = counts.get(reason, 0) + v["k"]
             text = ", ".join(f"{k} {v}" for k, v in sorted(counts.items())) or "none"
-            rows.append((f"{m} ({p})", text))
+            rows.append((f"{m} ({PERCEPTION_LABELS[p]})", text))
     return [
         "Failure reasons (the paper's Table 2 taxonomy), all steps:",
         "",

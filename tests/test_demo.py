@@ -1,7 +1,8 @@
 """``strawpick demo`` end to end at a tiny budget: every stage runs, the report is complete.
 
 One module-scoped run (8 images, 3 detector steps, 1 descriptor step, 1 episode per method and
-perception, a 64 px network) feeds the report checks; a second run starts from its artifacts.
+perception, a 64 px network, and the shipped models beside the demo's) feeds the report checks;
+later runs start from its artifacts, without the shipped models.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ import pytest
 from strawpick.cli import COMMANDS, build_parser, find_entry
 from strawpick.config import ConfigError, load_yaml
 from strawpick.demo import DEMO, DemoConfig, demo_config, run_demo
-from strawpick.demo_report import SECTIONS, SIM_ROWS
+from strawpick.demo_report import PERCEPTION_LABELS, SECTIONS, SIM_ROWS
 
 TINY = {
     "budget": 0.05,  # images 8, 1 sequence, 3 detector steps, 1 descriptor step, 1 episode
@@ -85,10 +86,11 @@ def test_import_is_light() -> None:
 
 def test_every_stage_ran_and_reported_progress(demo) -> None:
     cfg, result, lines = demo
-    stages = ["data", "detector", "evaluation", "descriptor", "export", "sim oracle", "sim model"]
+    stages = ["data", "detector", "evaluation", "descriptor", "export"]
+    stages += ["sim oracle", "sim model", "sim shipped"]
     assert list(result.summary["timings_s"]) == [*stages, "total"]
     for k, name in enumerate(stages, start=1):
-        assert any(line.startswith(f"[demo {k}/7") and name in line for line in lines)
+        assert any(line.startswith(f"[demo {k}/8") and name in line for line in lines)
     assert all(isinstance(v, float) and v >= 0 for v in result.summary["timings_s"].values())
     assert load_yaml(DemoConfig, cfg.out / "demo_config.yaml") == cfg
 
@@ -111,9 +113,8 @@ def test_report_has_every_section_and_file(demo) -> None:
     assert positions == sorted(positions)
     links = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", text)
     assert any("pr_curves.png" in p for p in links)
-    assert (
-        sum("sim/model/" in p for p in links) >= 2 and sum("sim/oracle/" in p for p in links) >= 2
-    )
+    for folder in ("sim/model/", "sim/oracle/", "sim/shipped/"):
+        assert sum(folder in p for p in links) >= 2, folder
     for rel in links + re.findall(r"`([^`\s]+\.(?:pt|weights|onnx|md|yaml|json))`", text):
         assert (cfg.out / rel).is_file(), rel
     assert (cfg.out / "bundle" / "manifest.json").is_file()
@@ -147,16 +148,23 @@ def test_exports_passed_parity(demo) -> None:
 
     bundle = load_bundle(result.summary["export"]["bundle"])
     assert read_meta(bundle.detector_path).input_width == TINY["net_size"]
+    from strawpick.runtime import zoo
+
+    shipped = load_bundle(result.summary["export"]["shipped_bundle"])
+    assert shipped.detector_path.read_bytes() == zoo.shipped(zoo.DETECTOR).read_bytes()
+    assert shipped.descriptor_path.read_bytes() == zoo.shipped(zoo.DESCRIPTOR).read_bytes()
 
 
 def test_sim_reports_model_beside_oracle(demo) -> None:
     cfg, result, _ = demo
     text = result.report.read_text()
-    header = "|  | " + " | ".join(f"{m} ({p})" for m in cfg.methods for p in ("model", "oracle"))
+    header = "| Method (perception) | Episodes | " + " | ".join(label for _, label in SIM_ROWS)
     assert header in text
-    for _, label in (("", "Episodes"), *SIM_ROWS):
-        assert re.search(rf"^\| {re.escape(label)} \|", text, re.M), label
-    for perception in ("model", "oracle"):
+    for m in cfg.methods:
+        for label in PERCEPTION_LABELS.values():
+            row = re.search(rf"^\| {m} \({re.escape(label)}\) \| 1 \(", text, re.M)
+            assert row, (m, label)
+    for perception in ("model", "shipped", "oracle"):
         sim = result.summary["sim"][perception]
         assert sim["crashed"] == 0
         for m in cfg.methods:
@@ -172,6 +180,7 @@ def test_stages_start_from_existing_artifacts(demo, tmp_path: Path) -> None:
         dataset=cfg.out / "data",
         detector_onnx=Path(export["detector"]["path"]),
         descriptor_weights=Path(first.summary["descriptor"]["weights"]),
+        shipped=False,
         figures=False,
         **{**TINY, "methods": ("hybrid",)},
     )
@@ -195,6 +204,7 @@ def test_darknet_weights_are_evaluated_and_exported(demo, tmp_path: Path) -> Non
         dataset=cfg.out / "data",
         detector_weights=Path(first.summary["detector"]["darknet_weights"]),
         descriptor_onnx=Path(first.summary["export"]["descriptor"]["path"]),
+        shipped=False,
         figures=False,
         **{**TINY, "methods": ("look_once",)},
     )
