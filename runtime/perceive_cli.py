@@ -179,7 +179,9 @@ def _show(image: np.ndarray) -> bool:
 
 def run(args: argparse.Namespace) -> int:
     from strawpick.runtime.camera_recording import EndOfRecording, RecordingTap, SessionRecorder
+    from strawpick.runtime.threads import set_runtime_threads
 
+    set_runtime_threads(1)  # BLAS for the tracker's small matrices; ONNX Runtime has its own
     camera, sim_extrinsic = _camera(args.source)
     if args.record is not None:
         camera = RecordingTap(camera, SessionRecorder(args.record, camera.intrinsics))

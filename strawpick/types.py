@@ -21,7 +21,7 @@ def _frozen_array(
     array = np.array(values, dtype=np.float64)
     if array.shape != shape:
         raise ValueError(f"{name}: expected shape {shape}, got {array.shape}")
-    if not np.all(np.isfinite(array)):
+    if not np.isfinite(array).all():
         raise ValueError(f"{name}: non-finite value in {array.tolist()}")
     array.setflags(write=False)
     return array
@@ -77,7 +77,7 @@ class Box3D:
     def __post_init__(self) -> None:
         object.__setattr__(self, "center", _frozen_array(self.center, (3,), "Box3D.center"))
         object.__setattr__(self, "size", _frozen_array(self.size, (3,), "Box3D.size"))
-        if np.any(self.size < 0):
+        if (self.size < 0).any():
             raise ValueError(f"Box3D.size: negative extent {self.size.tolist()}")
 
     @property

@@ -10,6 +10,8 @@ its shape. The same function makes the training crops and the runtime crops.
 
 from __future__ import annotations
 
+import math
+
 import cv2
 import numpy as np
 
@@ -28,11 +30,12 @@ def crop_letterboxed(
     out_h, out_w = size_hw
     patch = np.full((out_h, out_w, 3), pad_value, dtype=np.uint8)
     h, w = image.shape[:2]
-    x1, y1, x2, y2 = np.asarray(box_xyxy, dtype=np.float64)
-    if not np.all(np.isfinite([x1, y1, x2, y2])):
+    # plain floats: this runs once per berry per frame, and numpy scalars cost ~10x more
+    x1, y1, x2, y2 = (float(v) for v in box_xyxy)
+    if not all(math.isfinite(v) for v in (x1, y1, x2, y2)):
         return patch
-    x1, x2 = int(np.floor(max(x1, 0))), int(np.ceil(min(x2, w)))
-    y1, y2 = int(np.floor(max(y1, 0))), int(np.ceil(min(y2, h)))
+    x1, x2 = math.floor(max(x1, 0.0)), math.ceil(min(x2, w))
+    y1, y2 = math.floor(max(y1, 0.0)), math.ceil(min(y2, h))
     if x2 <= x1 or y2 <= y1:
         return patch
     region = image[y1:y2, x1:x2]
