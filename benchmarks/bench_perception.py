@@ -6,15 +6,21 @@ of a network does not depend on its weights) and each count of ripe berries N, a
 frame to frame. Each frame runs the full loop of
 :class:`strawpick.runtime.perception.PerceptionLoop`:
 the ONNX detector on the frame (timed: it is the real network on the real frame), the Deep SORT
-tracker with the ONNX descriptor on all ripe crops, and the localisation. Because an untrained
-network finds nothing meaningful, the detector wrapper returns the scene's true boxes after
-running the network, so tracking and localisation see exactly N ripe berries.
+tracker with the ONNX descriptor on all ripe crops (``--descriptor``: the shipped berry
+descriptor's architecture by default, or the original 128x64 network), and the localisation.
+Because an untrained network finds nothing meaningful, the detector wrapper returns the scene's
+true boxes after running the network, so tracking and localisation see exactly N ripe berries.
 
 Prints a table (FPS end to end and ms per step) and writes a PNG like Fig. 11b, plus the
 non-detector share at the largest N (goal: < 10% of the detector's time) and the tiny model's
 loop rate (goal: >= 25 FPS on 2 cores).
 
     .venv/bin/python benchmarks/bench_perception.py [--frames 12] [--counts 1,5,10,20,30]
+        [--descriptor 32x32x8-relu | 128x64x32]
+
+On a machine that another job shares, pause that job for the run (``kill -STOP``, then
+``kill -CONT``, its data-loader workers included): ONNX Runtime's two threads then have the
+cores to themselves, and the figures are those of the robot computer's loop.
 """
 
 from __future__ import annotations
@@ -39,7 +45,7 @@ INTR = Intrinsics(640, 480, 615.0, 615.0, 320.0, 240.0)
 CACHE = Path(os.environ.get("STRAWPICK_BENCH_CACHE", "/tmp/strawpick-bench"))
 
 
-def export_models(size: int, descriptor_hw: tuple[int, int], descriptor_width: int) -> dict:
+def export_models(size: int, descriptor: str) -> dict:
     """ONNX files of both bundled cfgs at ``size`` and the descriptor (cached)."""
     import torch
 
@@ -64,11 +70,12 @@ def export_models(size: int, descriptor_hw: tuple[int, int], descriptor_width: i
             with contextlib.redirect_stdout(io.StringIO()):
                 export_detector(model, path, config)
         paths[name] = path
-    (h, w), c = descriptor_hw, descriptor_width
-    path = CACHE / f"descriptor-{h}x{w}-w{c}.onnx"
+    h, w, c, activation = parse_descriptor(descriptor)
+    path = CACHE / f"descriptor-{h}x{w}-w{c}-{activation}.onnx"
     if not path.exists():
         torch.manual_seed(0)
-        model = Descriptor(DescriptorConfig(input_hw=(h, w), width=c)).eval()
+        config = DescriptorConfig(input_hw=(h, w), width=c, activation=activation)
+        model = Descriptor(config).eval()
         with contextlib.redirect_stdout(io.StringIO()):
             export_descriptor(
                 model,
@@ -80,6 +87,13 @@ def export_models(size: int, descriptor_hw: tuple[int, int], descriptor_width: i
             )
     paths["descriptor"] = path
     return paths
+
+
+def parse_descriptor(text: str) -> tuple[int, int, int, str]:
+    """ "32x32x8-relu" -> (32, 32, 8, "relu"); the activation defaults to the original's ELU."""
+    shape, _, activation = text.partition("-")
+    h, w, c = (int(v) for v in shape.split("x"))
+    return h, w, c, activation or "elu"
 
 
 class SceneCamera:
@@ -202,9 +216,9 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=Path("benchmarks/out/perception.png"))
     parser.add_argument(
         "--descriptor",
-        default="32x32x8",
-        help="descriptor architecture HxWxWIDTH: 32x32x8 is the shipped berry descriptor, "
-        "128x64x32 the original cosine metric learning network",
+        default="32x32x8-relu",
+        help="descriptor architecture HxWxWIDTH[-ACTIVATION]: 32x32x8-relu is the shipped "
+        "berry descriptor, 128x64x32 the original cosine metric learning network (ELU)",
     )
     parser.add_argument(
         "--appearance",
@@ -214,9 +228,11 @@ def main() -> None:
     )
     args = parser.parse_args()
     set_runtime_threads(1)  # BLAS: the tracker's small matrices (runtime/threads.py)
-    h, w, c = (int(v) for v in args.descriptor.split("x"))
-    paths = export_models(args.size, (h, w), c)
-    print(f"detector input {args.size}x{args.size}; descriptor {h}x{w} crops, width {c}")
+    h, w, c, activation = parse_descriptor(args.descriptor)
+    paths = export_models(args.size, args.descriptor)
+    print(
+        f"detector input {args.size}x{args.size}; descriptor {h}x{w} crops, width {c}, {activation}"
+    )
     rows = []
     print(
         f"{'model':<36} {'N':>3} {'FPS':>6} {'detect':>8} {'(net)':>7} {'describe':>9} "

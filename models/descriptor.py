@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Literal
 
 import torch
 import torch.nn.functional as F
@@ -41,8 +42,10 @@ from strawpick.config import check_range, spec
 class DescriptorConfig:
     """input_hw: (height, width) pixels of a crop (the paper resized its berry crops to 128x256,
     read as 256 high and 128 wide). width: channels of the stem and first stage; the later
-    stages have 2x and 4x (the original's 32). dropout: drop probability (the original keeps
-    0.6).
+    stages have 2x and 4x (the original's 32). activation: the original's ELU, or ReLU, which
+    ONNX Runtime's CPU provider fuses into the convolutions (ELU it runs as separate passes,
+    with layout reorders around each: 30 berry crops took 2.5 ms with ReLU against 4.3 ms with
+    ELU at 32x32, width 8). dropout: drop probability (the original keeps 0.6).
 
     The cost per crop scales with height x width x width**2: the original (128x64, width 32) is
     about 330 M multiply-adds; the berry-sized ``input_hw=(32, 32), width=8`` about 1/130 of it,
@@ -51,6 +54,7 @@ class DescriptorConfig:
 
     input_hw: tuple[int, int] = spec((128, 64), unit="px", lo=16, hi=1024)
     width: int = spec(32, lo=4, hi=256)
+    activation: Literal["elu", "relu"] = "elu"
     feature_dim: int = spec(128, lo=8, hi=4096)
     dropout: float = spec(0.4, lo=0.0, hi=0.95)
 
@@ -84,28 +88,43 @@ class ShiftBatchNorm(nn.Module):
         return x + self.bias.view((1, -1) + (1,) * (x.dim() - 2))
 
 
-class ConvBNELU(nn.Sequential):
-    """conv 3x3 (no bias), shift-only BN, ELU."""
+def _activation(name: str) -> nn.Module:
+    return nn.ELU(inplace=True) if name == "elu" else nn.ReLU(inplace=True)
 
-    def __init__(self, c_in: int, c_out: int, stride: int = 1) -> None:
+
+class ConvBNAct(nn.Sequential):
+    """conv 3x3 (no bias), shift-only BN, activation (ELU in the original)."""
+
+    def __init__(self, c_in: int, c_out: int, stride: int = 1, activation: str = "elu") -> None:
         super().__init__(
             nn.Conv2d(c_in, c_out, 3, stride, padding=1, bias=False),
             ShiftBatchNorm(c_out),
-            nn.ELU(inplace=True),
+            _activation(activation),
         )
 
 
 class ResidualBlock(nn.Module):
     """Pre-activation residual block; ``c_out == 2 * c_in`` halves the resolution."""
 
-    def __init__(self, c_in: int, c_out: int, dropout: float, is_first: bool = False) -> None:
+    def __init__(
+        self,
+        c_in: int,
+        c_out: int,
+        dropout: float,
+        is_first: bool = False,
+        activation: str = "elu",
+    ) -> None:
         super().__init__()
         if c_out not in (c_in, 2 * c_in):
             raise ValueError(f"ResidualBlock: c_out {c_out} must be c_in {c_in} or twice it")
         stride = 2 if c_out != c_in else 1
-        self.pre = nn.Identity() if is_first else nn.Sequential(ShiftBatchNorm(c_in), nn.ELU())
+        self.pre = (
+            nn.Identity()
+            if is_first
+            else nn.Sequential(ShiftBatchNorm(c_in), _activation(activation))
+        )
         self.inner = nn.Sequential(
-            ConvBNELU(c_in, c_out, stride),
+            ConvBNAct(c_in, c_out, stride, activation),
             nn.Dropout(dropout),
             nn.Conv2d(c_out, c_out, 3, 1, padding=1, bias=True),
         )
@@ -129,16 +148,16 @@ class Descriptor(nn.Module):
         super().__init__()
         self.config = config or DescriptorConfig()
         h, w = self.config.input_hw
-        d, c = self.config.dropout, self.config.width
-        self.stem = nn.Sequential(ConvBNELU(3, c), ConvBNELU(c, c))
+        d, c, a = self.config.dropout, self.config.width, self.config.activation
+        self.stem = nn.Sequential(ConvBNAct(3, c, 1, a), ConvBNAct(c, c, 1, a))
         self.pool = nn.MaxPool2d(3, 2, padding=1)
         self.blocks = nn.Sequential(
-            ResidualBlock(c, c, d, is_first=True),
-            ResidualBlock(c, c, d),
-            ResidualBlock(c, 2 * c, d),
-            ResidualBlock(2 * c, 2 * c, d),
-            ResidualBlock(2 * c, 4 * c, d),
-            ResidualBlock(4 * c, 4 * c, d),
+            ResidualBlock(c, c, d, is_first=True, activation=a),
+            ResidualBlock(c, c, d, activation=a),
+            ResidualBlock(c, 2 * c, d, activation=a),
+            ResidualBlock(2 * c, 2 * c, d, activation=a),
+            ResidualBlock(2 * c, 4 * c, d, activation=a),
+            ResidualBlock(4 * c, 4 * c, d, activation=a),
         )
         for _ in range(3):  # pool and two strided blocks
             h, w = _out_size(h), _out_size(w)
@@ -149,6 +168,8 @@ class Descriptor(nn.Module):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         x = self.blocks(self.pool(self.stem(x)))  # (B, 4 width, H/8, W/8)
         x = self.dropout(torch.flatten(x, 1))
+        # ELU here with either activation: one cheap pass over (B, D), and no feature vector
+        # is ever all zeros (which ReLU would allow) before the normalisation
         x = F.elu(self.fc_norm(self.fc(x)))  # (B, feature_dim)
         return F.normalize(x, dim=1, eps=1e-8)
 

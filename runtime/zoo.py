@@ -10,7 +10,7 @@ from importlib.resources import files
 from pathlib import Path
 
 DETECTOR = "yolov4-tiny-strawberry.fp16.onnx"
-DESCRIPTOR = "descriptor.fp16.onnx"
+DESCRIPTOR = "descriptor-32x32.onnx"
 
 
 def zoo_dir() -> Path:

@@ -27,7 +27,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -58,8 +58,12 @@ class DemoConfig:
     batch: int = spec(8, lo=1, hi=1024, help="images per optimiser step")
     detector_steps_base: int = spec(60, lo=1, help="optimiser steps (darknet iterations)")
     learning_rate: float = spec(0.001, lo=0.0, hi=1.0, help="after a burn-in of 1/5 of the steps")
-    descriptor_epochs_base: int = spec(2, lo=1)
-    descriptor_steps_base: int = spec(12, lo=1, help="P x K batches per descriptor epoch")
+    descriptor_epochs_base: int = spec(4, lo=1)
+    descriptor_steps_base: int = spec(40, lo=1, help="P x K batches per descriptor epoch")
+    descriptor_input: int = spec(32, lo=16, hi=1024, unit="px", help="square crops (the zoo's)")
+    descriptor_width: int = spec(8, lo=4, hi=256, help="channels of the first stage (the zoo's)")
+    descriptor_activation: Literal["elu", "relu"] = "relu"  # the zoo's (DescriptorConfig)
+    kappa_init: float = spec(10.0, lo=1e-3, hi=100.0, help="cosine softmax start (the zoo's)")
     identities_per_batch: int = spec(8, lo=1, hi=4096, help="P of the P x K batches")
     crops_per_identity: int = spec(4, lo=1, hi=1024, help="K of the P x K batches")
     suite: str = "smoke"
@@ -253,8 +257,10 @@ def _stage_descriptor(cfg: DemoConfig, out: Path, data: dict[str, Any], log: Log
             "source": f"given: {cfg.descriptor_weights}",
             "weights": str(cfg.descriptor_weights),
         }
+    from strawpick.models.descriptor import DescriptorConfig
     from strawpick.train.reid import ReidTrainConfig, train_reid
 
+    size = cfg.descriptor_input
     reid = ReidTrainConfig(
         data=Path(data["root"]) / "reid",
         out=out / "descriptor",
@@ -262,6 +268,12 @@ def _stage_descriptor(cfg: DemoConfig, out: Path, data: dict[str, Any], log: Log
         steps_per_epoch=cfg.plan()["descriptor_steps_per_epoch"],
         identities_per_batch=cfg.identities_per_batch,
         crops_per_identity=cfg.crops_per_identity,
+        kappa_init=cfg.kappa_init,
+        descriptor=DescriptorConfig(
+            input_hw=(size, size),
+            width=cfg.descriptor_width,
+            activation=cfg.descriptor_activation,
+        ),
         seed=cfg.seed,
         tensorboard=False,
         progress=cfg.progress,

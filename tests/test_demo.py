@@ -1,6 +1,6 @@
 """``strawpick demo`` end to end at a tiny budget: every stage runs, the report is complete.
 
-One module-scoped run (8 images, 3 detector steps, 1 descriptor step, 1 episode per method and
+One module-scoped run (8 images, 3 detector steps, 2 descriptor steps, 1 episode per method and
 perception, a 64 px network, and the shipped models beside the demo's) feeds the report checks;
 later runs start from its artifacts, without the shipped models.
 """
@@ -21,7 +21,7 @@ from strawpick.demo import DEMO, DemoConfig, demo_config, run_demo
 from strawpick.demo_report import PERCEPTION_LABELS, SECTIONS, SIM_ROWS
 
 TINY = {
-    "budget": 0.05,  # images 8, 1 sequence, 3 detector steps, 1 descriptor step, 1 episode
+    "budget": 0.05,  # images 8, 1 sequence, 3 detector steps, 2 descriptor steps, 1 episode
     "sequence_frames": 6,
     "net_size": 64,
     "methods": ("look_once", "hybrid"),
@@ -46,7 +46,7 @@ def test_plan_is_scaled_by_the_budget() -> None:
         "sequences": 1,
         "detector_steps": 3,
         "descriptor_epochs": 1,
-        "descriptor_steps_per_epoch": 1,
+        "descriptor_steps_per_epoch": 2,
         "episodes": 1,
     }
     full, double = DemoConfig().plan(), DemoConfig(budget=2.0).plan()

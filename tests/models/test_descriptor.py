@@ -78,3 +78,16 @@ def test_cosine_softmax_default_start_is_the_original():
     assert float(CosineSoftmax(4, 3).scale.detach()) == pytest.approx(0.0, abs=1e-6)
     with pytest.raises(ValueError, match="kappa_init"):
         CosineSoftmax(4, 3, kappa_init=0.0)
+
+
+def test_relu_variant_has_the_same_parameters_and_unit_features():
+    small = {"input_hw": (32, 32), "width": 8}
+    elu = Descriptor(DescriptorConfig(**small))
+    relu = Descriptor(DescriptorConfig(**small, activation="relu")).eval()
+    assert count_parameters(relu) == count_parameters(elu)
+    kinds = {type(m).__name__ for m in relu.modules()}
+    assert "ReLU" in kinds and "ELU" not in kinds
+    with torch.no_grad():
+        f = relu(torch.rand(4, 3, 32, 32))
+    torch.testing.assert_close(f.norm(dim=1), torch.ones(4))
+    assert (f < 0).any()  # the dense layer's ELU: features are not clipped at zero

@@ -38,6 +38,7 @@ def test_shipped_descriptor_gives_unit_features():
     image = np.random.default_rng(0).integers(0, 255, (480, 640, 3), dtype=np.uint8)
     boxes = np.array([[10, 10, 40, 60], [300, 200, 330, 250], [500, 100, 560, 190]], float)
     features = OnnxDescriptor(shipped(DESCRIPTOR)).features(image, boxes)
+    assert (meta.input_height, meta.input_width, meta.dynamic_batch) == (32, 32, True)
     assert features.shape == (3, meta.feature_dim)
     assert np.allclose(np.linalg.norm(features, axis=1), 1.0, atol=1e-2)
 
