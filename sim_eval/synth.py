@@ -145,11 +145,13 @@ def _scenes(cfg: SynthConfig) -> Iterator[tuple[int, np.random.Generator, str]]:
         yield scene, rng, KINDS[scene % len(KINDS)]
 
 
-def write_detection(cfg: SynthConfig, out: Path, writer: IdentityWriter | None) -> DetectionSet:
+def write_detection(
+    cfg: SynthConfig, out: Path, writer: IdentityWriter | None, progress: bool = True
+) -> DetectionSet:
     """Render ``cfg.images`` images into a staging folder and write them as YOLO and labelme."""
     staging = out / ".staging"
     samples: list[Sample] = []
-    bar = tqdm(total=cfg.images, desc="synth images", unit="img")
+    bar = tqdm(total=cfg.images, desc="synth images", unit="img", disable=not progress)
     for scene, rng, kind in _scenes(cfg):
         world = _world(rng, kind, cfg.seed * 100_003 + scene, cfg.camera_jitter)
         camera = SimCamera(world, rng)
@@ -220,8 +222,9 @@ def write_sequence(cfg: SynthConfig, out: Path, index: int, writer: IdentityWrit
     return mot.seq_dir
 
 
-def synthesise(cfg: SynthConfig, out: str | Path) -> dict[str, Any]:
-    """Write the whole synthetic dataset into ``out`` (which must not exist or be empty)."""
+def synthesise(cfg: SynthConfig, out: str | Path, progress: bool = True) -> dict[str, Any]:
+    """Write the whole synthetic dataset into ``out`` (which must not exist or be empty);
+    ``progress`` shows a bar per stage."""
     out = Path(out)
     if out.exists() and any(out.iterdir()):
         raise FileExistsError(f"{out}: output folder exists and is not empty; choose a new one")
@@ -229,10 +232,10 @@ def synthesise(cfg: SynthConfig, out: str | Path) -> dict[str, Any]:
     save_yaml(cfg, out / "synth_config.yaml")
     with identity_writer(out / "reid") as writer:
         active = writer if cfg.reid else None
-        ds = write_detection(cfg, out, active) if cfg.images else None
+        ds = write_detection(cfg, out, active, progress) if cfg.images else None
         seqs = [
             write_sequence(cfg, out, i, active)
-            for i in tqdm(range(cfg.sequences), desc="synth sequences")
+            for i in tqdm(range(cfg.sequences), desc="synth sequences", disable=not progress)
         ]
         identities = len(writer.counts)
     if not cfg.reid:

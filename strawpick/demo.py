@@ -135,7 +135,7 @@ def _stage_data(cfg: DemoConfig, out: Path, log: Log) -> dict[str, Any]:
         )
         root = out / "data"
         log(f"synthesising {synth.images} images and {synth.sequences} sequences into {root}")
-        info = {"source": "synthesised", **synthesise(synth, root)}
+        info = {"source": "synthesised", **synthesise(synth, root, cfg.progress)}
         hold_out_scenes(read_dataset(root / "detection" / "yolo"), cfg.valid_fraction, cfg.seed)
     ds = read_dataset(root / "detection" / "yolo")
     info.update(

@@ -34,9 +34,13 @@ def _files(root: Path) -> dict[str, bytes]:
     }
 
 
-def test_same_seed_same_dataset(out: Path, tmp_path: Path) -> None:
-    synthesise(CFG, tmp_path / "b")
+def test_same_seed_same_dataset_and_progress_can_be_silenced(
+    out: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    capsys.readouterr()
+    synthesise(CFG, tmp_path / "b", progress=False)
     assert _files(out) == _files(tmp_path / "b")
+    assert "synth" not in capsys.readouterr().err
 
 
 def _mask_box(mask: np.ndarray) -> np.ndarray:
