@@ -46,6 +46,9 @@ class TrackerConfig:
     """
 
     max_cosine_distance: float = spec(0.2, lo=0.0, hi=2.0, help="appearance match ceiling")
+    appearance_weight: float = spec(
+        1.0, lo=0.0, hi=1.0, help="1 - deep_sort's lambda: cascade cost's appearance share"
+    )
     nn_budget: int | None = spec(100, lo=1, hi=100_000, help="features kept per track")
     max_iou_distance: float = spec(0.7, lo=0.0, hi=1.0, help="1 - IoU ceiling")
     max_age: int = spec(30, unit="frames", lo=1, hi=10_000, help="missed frames before delete")
@@ -228,7 +231,16 @@ class Tracker:
         if feats is None:
             return gating, gating / c.gating_threshold
         targets = [t.track_id for t in self.tracks]
-        return gating, self.metric.distance(feats, targets, gating <= c.gating_threshold)
+        cosine = self.metric.distance(feats, targets, gating <= c.gating_threshold)
+        w = c.appearance_weight
+        if w == 1.0:
+            return gating, cosine
+        # deep_sort's lambda: the Mahalanobis term on the cosine scale (the gate's edge costs
+        # max_cosine_distance), mixed only where the appearance is admissible, so that a pair
+        # passes exactly when both the cosine ceiling and the gate let it (deep_sort's b_ij)
+        motion = gating / c.gating_threshold * c.max_cosine_distance
+        mixed = w * cosine + (1.0 - w) * motion
+        return gating, np.where(cosine <= c.max_cosine_distance, mixed, cosine)
 
     def _match(
         self, boxes: np.ndarray, xyah: np.ndarray, feats: np.ndarray | None

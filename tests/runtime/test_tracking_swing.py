@@ -60,3 +60,21 @@ def test_without_appearance_the_motion_cascade_keeps_identities(sequences):
     zeros = evaluate(sequences, TrackerConfig(), lambda f: np.zeros((len(f.detections), 1)))
     assert motion["IDF1"] >= 0.85
     assert motion["IDF1"] > max(ones["IDF1"], zeros["IDF1"])
+
+
+def test_appearance_weight_zero_with_an_open_ceiling_is_the_motion_cascade(sequences):
+    """lambda = 1 (appearance_weight 0) and no cosine ceiling leave the Mahalanobis ranking:
+    the same tracks, frame by frame, as tracking without features."""
+    frames = sequences[0]
+    motion = run_tracker(((f.detections, None) for f in frames), TrackerConfig())
+    config = TrackerConfig(appearance_weight=0.0, max_cosine_distance=2.0)
+    mixed = run_tracker(((f.detections, f.features) for f in frames), config)
+    for a, b in zip(motion, mixed, strict=True):
+        np.testing.assert_array_equal(a.ids, b.ids)
+        np.testing.assert_allclose(a.boxes_xyxy, b.boxes_xyxy)
+    # and the appearance does matter at the default weight: not the same tracks
+    full = run_tracker(((f.detections, f.features) for f in frames), TrackerConfig())
+    assert any(
+        a.ids.shape != b.ids.shape or (a.ids != b.ids).any()
+        for a, b in zip(motion, full, strict=True)
+    )
