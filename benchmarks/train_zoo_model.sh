@@ -17,11 +17,10 @@
 #
 # Running time, from the per-step times measured on the shared 2-core machine (2 torch
 # threads): detector ~0.8 s per 320 px training image at load 8 (13 s per 16-image step),
-# ~0.56 s per 256 px image at load 3-5 (4.5 s per 8-image step); descriptor ~0.11-0.16 s per
-# crop at load 5 (3.5 s per 8 x 4 step, 14-20 s per 32 x 4 step); an idle machine is ~3.5x
-# faster (the demo test: 20 s idle, 77 s at load 8). The defaults: detector 3000 x 16 images
-# at 320 px ~ 11-12 h at load 4,
-# ~3.5 h idle; descriptor 8 x 100 steps ~ 3 h at load 5, ~1 h idle; synthesis of 3000 +
+# ~0.56 s per 256 px image at load 3-5 (4.5 s per 8-image step); the berry descriptor ~0.08 s
+# per 16 x 4 step on one thread; an idle machine is ~3.5x faster (the demo test: 20 s idle,
+# 77 s at load 8). The defaults: detector 3000 x 16 images at 320 px ~ 11-12 h at load 4,
+# ~3.5 h idle; descriptor 60 x 100 steps ~ 10 min; synthesis of 3000 +
 # 400 images and 24 sequences ~15 min; evaluations, exports and 2 x 4 x 20 episodes ~15 min.
 # STEPS, BATCH, SIZE and REID_STEPS scale it linearly (SIZE quadratically).
 set -euo pipefail
@@ -38,8 +37,8 @@ STEPS=${STEPS:-3000}            # detector optimiser steps
 BATCH=${BATCH:-16}
 SIZE=${SIZE:-320}               # training, evaluation and export input (multiple of 32)
 LR=${LR:-0.001}
-REID_EPOCHS=${REID_EPOCHS:-8}
-REID_STEPS=${REID_STEPS:-100}   # P x K batches (32 x 4 crops) per descriptor epoch
+REID_EPOCHS=${REID_EPOCHS:-60}
+REID_STEPS=${REID_STEPS:-100}   # P x K batches (16 x 4 crops) per descriptor epoch
 EPISODES=${EPISODES:-20}        # per method and perception, smoke suite
 THREADS=${THREADS:-2}
 ZOO=${ZOO:-models/zoo}
@@ -96,10 +95,18 @@ for name, ap in zip(result.class_names, result.ap50):
 print(f"held-out mAP@0.5 {100 * result.map50:.2f} %, mAP@0.5:0.95 {100 * result.map50_95:.2f} %")
 EOF
 
-stamp "4. train the descriptor: $REID_EPOCHS epochs"
-printf 'data: %s\nsteps_per_epoch: %s\n' "$OUT/data/reid" "$REID_STEPS" > "$OUT/train_reid.yaml"
+stamp "4. train the berry descriptor: $REID_EPOCHS epochs of $REID_STEPS steps"
+# the shipped architecture (docs/tracking.md, "A descriptor for the robot")
+cat > "$OUT/train_reid.yaml" <<EOF
+steps_per_epoch: $REID_STEPS
+kappa_init: 10.0
+descriptor:
+  width: 8
+  activation: relu
+EOF
 $SP train reid --data "$OUT/data/reid" --config "$OUT/train_reid.yaml" --out "$OUT/descriptor" \
-    --epochs "$REID_EPOCHS" --seed "$SEED" | tee -a "$OUT/zoo_summary.txt"
+    --epochs "$REID_EPOCHS" --p 16 --k 4 --input-size 32 32 --seed "$SEED" \
+    | tee -a "$OUT/zoo_summary.txt"
 
 stamp "5. export (fp32 and fp16 detector, descriptor), verified against torch"
 mkdir -p "$OUT/export"
@@ -111,7 +118,7 @@ $SP export onnx detector --weights "$OUT/detector/last.pt" --size "${SIZE}x${SIZ
     --precision fp16 --labels "$OUT/heldout/detection/yolo" \
     --out "$OUT/export/yolov4-tiny-strawberry.fp16.onnx" | tee -a "$OUT/zoo_summary.txt"
 $SP export onnx descriptor --weights "$OUT/descriptor/best.pt" --model-version "zoo-seed$SEED" \
-    --images "$OUT/heldout/detection/yolo/images" --out "$OUT/export/descriptor.onnx" \
+    --images "$OUT/heldout/detection/yolo/images" --out "$OUT/export/descriptor-32x32.onnx" \
     | tee -a "$OUT/zoo_summary.txt"
 
 stamp "6. simulated picking: smoke suite, $EPISODES episodes, model and oracle perception"
@@ -123,7 +130,8 @@ from strawpick.sim_eval.rig import CameraConfig
 save_extrinsic(CameraConfig().camera_to_arm, Path(sys.argv[1]) / "export" / "sim_calibration.yaml")
 EOF
 $SP export bundle --detector "$OUT/export/yolov4-tiny-strawberry.onnx" \
-    --descriptor "$OUT/export/descriptor.onnx" --calibration "$OUT/export/sim_calibration.yaml" \
+    --descriptor "$OUT/export/descriptor-32x32.onnx" \
+    --calibration "$OUT/export/sim_calibration.yaml" \
     --out "$OUT/bundle"
 for p in model oracle; do
     $SP sim eval --suite smoke --methods direct,look_once,hybrid,hybrid_plus --perception "$p" \
@@ -133,8 +141,7 @@ done
 
 stamp "7. copy into $ZOO"
 mkdir -p "$ZOO"
-cp "$OUT/export/yolov4-tiny-strawberry.onnx" "$OUT/export/yolov4-tiny-strawberry.fp16.onnx" \
-    "$OUT/export/descriptor.onnx" "$ZOO/"
+cp "$OUT/export/yolov4-tiny-strawberry.fp16.onnx" "$OUT/export/descriptor-32x32.onnx" "$ZOO/"
 cp "$OUT/detector/last.weights" "$ZOO/yolov4-tiny-strawberry.weights"
 cp "$OUT/heldout_eval/metrics.json" "$ZOO/heldout_metrics.json"
 cp "$OUT/sim_model/report.md" "$ZOO/sim_model_report.md"
