@@ -42,7 +42,7 @@ METHODS_DEFAULT = ("direct", "look_once", "hybrid", "hybrid_plus")  # all four
 class DemoConfig:
     """What ``strawpick demo`` runs; saved as ``demo_config.yaml`` beside its outputs.
 
-    The ``*_base`` counts are those of ``budget`` 1 (4-8 minutes on 2 shared CPU cores); every
+    The ``*_base`` counts are those of ``budget`` 1 (2-5 minutes on 2 CPU cores); every
     count is scaled by ``budget`` and rounded, with a floor of one (see :meth:`plan`).
     """
 
