@@ -187,7 +187,8 @@ def validate_report(report: Mapping[str, Any]) -> None:
                 raise ValueError(f"report.methods.{m}.table2.{step}: {total} reasons != {t2['n']}")
 
 
-def _pct(cell: Mapping[str, Any]) -> str:
+def format_rate_cell(cell: Mapping[str, Any]) -> str:
+    """A Table 1 cell (rate, ci95, n) as "62.5% [31-86] (n=8)", or "n/a (n=0)"."""
     if not cell["n"]:
         return "n/a (n=0)"
     lo, hi = cell["ci95"]
@@ -216,7 +217,7 @@ def render_markdown(report: Mapping[str, Any]) -> str:
         head,
     ]
     for row in ROWS:
-        cells = [_pct(per[m]["table1"][row]) for m in methods]
+        cells = [format_rate_cell(per[m]["table1"][row]) for m in methods]
         lines.append(f"| {ROW_LABELS[row]} | " + " | ".join(cells) + " |")
     cycles = (("cycle_failure", "Cycle time, failures"), ("cycle_success", "Cycle time, successes"))
     for name, label in cycles:

@@ -153,13 +153,6 @@ def _export(summary: Mapping[str, Any], out: Path) -> list[str]:
     ]
 
 
-def _cell(cell: Mapping[str, Any]) -> str:
-    if not cell["n"]:
-        return "n/a (n=0)"
-    lo, hi = cell["ci95"]
-    return f"{100 * cell['rate']:.1f} % [{100 * lo:.0f}-{100 * hi:.0f}] (n={cell['n']})"
-
-
 def _episodes(body: Mapping[str, Any]) -> str:
     """Episodes run; those whose target no look detected are not attempts (not in Table 1)."""
     return (
@@ -182,6 +175,8 @@ def _perceptions(sims: Mapping[str, Any]) -> list[str]:
 
 def _sim(summary: Mapping[str, Any], out: Path) -> list[str]:
     """One row per method and perception: the paper's Table 1 rates and the cycle times."""
+    from strawpick.sim_eval.report import format_rate_cell
+
     sims = summary["sim"]
     perceptions = _perceptions(sims)
     header = (
@@ -203,7 +198,7 @@ def _sim(summary: Mapping[str, Any], out: Path) -> list[str]:
                 (
                     f"{m} ({PERCEPTION_LABELS[p]})",
                     _episodes(body),
-                    *(_cell(body["table1"][key]) for key, _ in SIM_ROWS),
+                    *(format_rate_cell(body["table1"][key]) for key, _ in SIM_ROWS),
                     *cycles,
                 )
             )
