@@ -76,6 +76,20 @@ def synthetic_images(n: int, seed: int = 0, size: tuple[int, int] = (640, 480)) 
     return images
 
 
+def random_boxes(
+    rng: np.random.Generator,
+    image_hw: tuple[int, ...],
+    n: int,
+    reach: float,
+    sizes: tuple[float, float],
+) -> np.ndarray:
+    """(n, 4) xyxy boxes with top-left corners in the first ``reach`` of the image and sides
+    drawn from ``sizes`` pixels: the descriptor crops for verification and calibration."""
+    h, w = image_hw[:2]
+    xy = rng.uniform(0, [w * reach, h * reach], (n, 2))
+    return np.concatenate([xy, xy + rng.uniform(*sizes, (n, 2))], 1)
+
+
 def _images(folder: str | Path | None, n: int) -> tuple[list[np.ndarray], str]:
     if folder is None:
         return synthetic_images(n), f"{n} synthetic berry images (no --images given)"
@@ -140,9 +154,7 @@ def export_and_verify_descriptor(
     rng = np.random.default_rng(0)
     crops = []
     for im in rgb:
-        h, w = im.shape[:2]
-        xy = rng.uniform(0, [w * 0.8, h * 0.8], (4, 2))
-        boxes = np.concatenate([xy, xy + rng.uniform(20, 120, (4, 2))], 1)
+        boxes = random_boxes(rng, im.shape, 4, 0.8, (20, 120))
         crops.append(crop_boxes(im, boxes, (input_height, input_width)))
     x = crops_to_input(np.concatenate(crops))
     x = (x - np.asarray(input_mean, np.float32)[:, None, None]) / np.asarray(input_std, np.float32)[

@@ -22,7 +22,7 @@ import numpy as np
 import onnx
 
 from strawpick.export.onnx_export import ExportError, write_metadata
-from strawpick.export.pipeline import find_images, read_rgb, synthetic_images
+from strawpick.export.pipeline import find_images, random_boxes, read_rgb, synthetic_images
 from strawpick.geometry import iou_matrix_xyxy
 from strawpick.runtime.descriptor import OnnxDescriptor
 from strawpick.runtime.detector import DetectorConfig, OnnxDetector
@@ -56,9 +56,7 @@ class _CropReader:
         rng = np.random.default_rng(0)
         batches = []
         for im in images:
-            h, w = im.shape[:2]
-            xy = rng.uniform(0, [w * 0.85, h * 0.85], (8, 2))
-            boxes = np.concatenate([xy, xy + rng.uniform(16, 96, (8, 2))], 1)
+            boxes = random_boxes(rng, im.shape, 8, 0.85, (16, 96))
             batches.append({descriptor.input_name: descriptor.inputs(im, boxes)})
         self._batches = iter(batches)
 
