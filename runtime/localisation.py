@@ -22,10 +22,10 @@ berry, which lies in its centre plane). ``centre_behind_surface = 0`` is the pap
 reading: corners de-projected at the mean depth, box centred there; it places off-axis berries
 up to (2r/3)/z of their lateral offset too close to the optical axis.
 
-Everything is vectorised over boxes: per colour, the pixels of its boxes are sliced into one
-strip, converted to HSV and thresholded in one call each, and per-box pixel counts and depth
-sums are segment sums over the strip, so the cost follows the berries' pixel area (about 50k
-pixels for 30 berries) rather than the frame's.
+Everything is vectorised over boxes: per colour, the pixels of its boxes (colour and depth) are
+copied into one strip each, converted to HSV and thresholded in one call each, and per-box pixel
+counts and depth sums are segment sums over the strip, so the cost follows the berries' pixel
+area (about 50k pixels for 30 berries) rather than the frame's.
 """
 
 from __future__ import annotations
@@ -97,45 +97,60 @@ def pixel_ranges(boxes_xyxy: np.ndarray, width: int, height: int) -> np.ndarray:
     """
     b = np.asarray(boxes_xyxy, dtype=np.float64).reshape(-1, 4)
     r = np.ceil(b - 0.5).astype(np.int64)
-    r[:, [0, 2]] = np.clip(r[:, [0, 2]], 0, width)
-    r[:, [1, 3]] = np.clip(r[:, [1, 3]], 0, height)
-    r[:, 2] = np.maximum(r[:, 2], r[:, 0])
-    r[:, 3] = np.maximum(r[:, 3], r[:, 1])
+    np.clip(r, 0, np.array([width, height, width, height]), out=r)
+    np.maximum(r[:, 2:], r[:, :2], out=r[:, 2:])
     return r
 
 
 def colour_mask(color_rgb: np.ndarray, ripe: bool, config: LocalisationConfig) -> np.ndarray:
     """(H, W, 3) uint8 RGB -> (H, W) bool, step 1: red pixels (ripe) or green ones (unripe)."""
+    return _colour_mask_u8(color_rgb, ripe, config) > 0
+
+
+def _colour_mask_u8(color_rgb: np.ndarray, ripe: bool, config: LocalisationConfig) -> np.ndarray:
+    """:func:`colour_mask` as OpenCV's 0 / 255 uint8 mask."""
     hsv = cv2.cvtColor(np.ascontiguousarray(color_rgb), cv2.COLOR_RGB2HSV)
     s, v = config.min_saturation, config.min_value
     if ripe:
-        mask = cv2.bitwise_or(
+        return cv2.bitwise_or(
             cv2.inRange(hsv, (0, s, v), (config.ripe_hue_max, 255, 255)),
             cv2.inRange(hsv, (config.ripe_hue_min, s, v), (180, 255, 255)),
         )
-    else:
-        mask = cv2.inRange(hsv, (config.unripe_hue_min, s, v), (config.unripe_hue_max, 255, 255))
-    return mask > 0
+    return cv2.inRange(hsv, (config.unripe_hue_min, s, v), (config.unripe_hue_max, 255, 255))
 
 
-def gather_boxes(image: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(H, W[, C]) image and (N, 4) [u0, v0, u1, v1) -> the pixels of every box, row-major
-    and concatenated, (M[, C]), and (N,) pixel counts per box (boxes may overlap: shared
-    pixels appear once per box). Slices, not fancy indexing: a copy of the boxes' pixels."""
+def gather_boxes(
+    color: np.ndarray, depth: np.ndarray, r: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(H, W, 3) colour and (H, W) depth images and (N, 4) [u0, v0, u1, v1) -> the pixels of
+    every box, row-major and concatenated: (M, 3) colours, (M,) depths, and (N,) pixel counts
+    per box (boxes may overlap: shared pixels appear once per box).
+
+    Slices, not fancy indexing, each copied once straight into its place in the strips (one
+    Python loop over the boxes for both images)."""
     counts = (r[:, 2] - r[:, 0]) * (r[:, 3] - r[:, 1])
-    parts = [image[v0:v1, u0:u1].reshape(-1, *image.shape[2:]) for u0, v0, u1, v1 in r]
-    if not parts:
-        return np.zeros((0, *image.shape[2:]), image.dtype), counts
-    return np.concatenate(parts), counts
+    ends = np.cumsum(counts).tolist()
+    size = ends[-1] if ends else 0
+    pixels = np.empty((size, 3), color.dtype)
+    depths = np.empty(size, depth.dtype)
+    start = 0
+    for (u0, v0, u1, v1), end in zip(r.tolist(), ends, strict=True):
+        pixels[start:end].reshape(v1 - v0, u1 - u0, 3)[...] = color[v0:v1, u0:u1]
+        depths[start:end].reshape(v1 - v0, u1 - u0)[...] = depth[v0:v1, u0:u1]
+        start = end
+    return pixels, depths, counts
 
 
-def _segment_sums(values: np.ndarray, counts: np.ndarray) -> np.ndarray:
-    """float64 sums of consecutive segments of ``values`` of lengths ``counts`` (empty -> 0)."""
+def _segment_sums(
+    values: np.ndarray, counts: np.ndarray, dtype: type[np.generic] = np.float64
+) -> np.ndarray:
+    """float64 sums of consecutive segments of ``values`` of lengths ``counts`` (empty -> 0),
+    accumulated in ``dtype``."""
     sums = np.zeros(len(counts))
     nonempty = counts > 0
     if nonempty.any():
         starts = (np.cumsum(counts) - counts)[nonempty]
-        sums[nonempty] = np.add.reduceat(values, starts, dtype=np.float64)
+        sums[nonempty] = np.add.reduceat(values, starts, dtype=dtype)
     return sums
 
 
@@ -151,9 +166,10 @@ def mean_depths(
     color_rgb: (H, W, 3) uint8. depth_m: (H, W) metres. boxes_xyxy: (N, 4) pixels. ripe: (N,)
     bool (red mask for True, green for False).
 
-    Only the pixels inside boxes are touched: per colour, the boxes' pixels are sliced into one
-    (1, M, 3) strip, converted to HSV and thresholded in one call each, and per-box sums are
-    segment sums over the strip, so the cost grows with the berries' pixel area, not the frame.
+    Only the pixels inside boxes are touched: per colour, the boxes' pixels are copied into one
+    (1, M, 3) strip (and their depths into an (M,) one), converted to HSV and thresholded in one
+    call each, and per-box sums are segment sums over the strip, so the cost grows with the
+    berries' pixel area, not the frame.
     """
     n = len(boxes_xyxy)
     h, w = depth_m.shape
@@ -163,15 +179,18 @@ def mean_depths(
     color, depth = np.asarray(color_rgb), np.asarray(depth_m)
     for colour in (True, False):
         rows = np.flatnonzero(ripe == colour)
-        if len(rows) == 0:
-            continue
-        pixels, counts = gather_boxes(color, r[rows])
-        kept = colour_mask(pixels.reshape(1, -1, 3), colour, config)[0]
-        d = gather_boxes(depth, r[rows])[0]
-        with np.errstate(invalid="ignore"):
-            kept &= (d >= config.min_depth) & (d <= config.max_depth)  # NaN compares False
-        count[rows] = _segment_sums(kept, counts)
-        total[rows] = _segment_sums(np.where(kept, d, 0.0), counts)
+        pixels, d, counts = gather_boxes(color, depth, r[rows])
+        if len(d) == 0:
+            continue  # no box of this colour has a pixel: none is localised
+        # 0 / 255 masks in OpenCV throughout (one pass each): the colour step, then the
+        # depth range (OpenCV's inRange is False for NaN and infinities, like the comparisons);
+        # counts are integer segment sums (exact in uint32), and the mask zeroes the dropped
+        # depths bit for bit as np.where(kept, d, 0.0) would, at a quarter of its cost
+        kept = _colour_mask_u8(pixels.reshape(1, -1, 3), colour, config)
+        in_range = cv2.inRange(d.reshape(1, -1), config.min_depth, config.max_depth)
+        flags = cv2.bitwise_and(kept, in_range).reshape(-1)
+        count[rows] = _segment_sums(flags, counts, np.uint32) / 255
+        total[rows] = _segment_sums(cv2.bitwise_and(d, d, mask=flags).reshape(-1), counts)
     area = (r[:, 2] - r[:, 0]) * (r[:, 3] - r[:, 1])
     ok = (count >= config.min_pixels) & (count >= config.min_fraction * area) & (count > 0)
     mean = np.where(ok, total / np.maximum(count, 1.0), np.nan)

@@ -174,4 +174,7 @@ class KalmanFilter:
         proj_mean, s = self.project_batch(means, covariances)
         z = np.asarray(measurements, dtype=np.float64).reshape(-1, self.ndim)
         d = z[None, :, :] - proj_mean[:, None, :]  # (T, M, 4)
-        return np.sum((d @ np.linalg.inv(s)) * d, axis=2)
+        terms = (d @ np.linalg.inv(s)) * d
+        # summed left to right, as np.sum(terms, axis=2) does, at a quarter of its cost (a
+        # numpy reduction over a length-4 inner axis is mostly per-element overhead)
+        return terms[..., 0] + terms[..., 1] + terms[..., 2] + terms[..., 3]

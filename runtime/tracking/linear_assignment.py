@@ -40,13 +40,12 @@ def min_cost_matching(
     cost = np.array(distance(tracks, track_indices, detection_indices), dtype=np.float64)
     cost[cost > max_distance] = max_distance + 1e-5
     rows, cols = linear_sum_assignment(cost)
-    matches: Matches = []
-    matched_rows, matched_cols = set(), set()
-    for r, c in zip(rows, cols, strict=True):
-        if cost[r, c] <= max_distance:
-            matches.append((track_indices[r], detection_indices[c]))
-            matched_rows.add(r)
-            matched_cols.add(c)
+    admissible = cost[rows, cols] <= max_distance
+    rows, cols = rows[admissible].tolist(), cols[admissible].tolist()
+    matches: Matches = [
+        (track_indices[r], detection_indices[c]) for r, c in zip(rows, cols, strict=True)
+    ]
+    matched_rows, matched_cols = set(rows), set(cols)
     unmatched_tracks = [k for r, k in enumerate(track_indices) if r not in matched_rows]
     unmatched_dets = [d for c, d in enumerate(detection_indices) if c not in matched_cols]
     return matches, unmatched_tracks, unmatched_dets

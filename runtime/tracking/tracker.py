@@ -112,11 +112,9 @@ class Tracker:
         if not self.tracks:
             return
         with limit_blas_threads(self.config.blas_threads):
-            means = np.stack([t.mean for t in self.tracks])
-            covs = np.stack([t.covariance for t in self.tracks])
-            means, covs = self.kf.predict_batch(means, covs)
-        for i, track in enumerate(self.tracks):
-            track.set_predicted(means[i], covs[i])
+            means, covs = self.kf.predict_batch(*_stacked_states(self.tracks))
+        for track, mean, cov in zip(self.tracks, means, covs, strict=True):
+            track.set_predicted(mean, cov)
 
     def update(
         self, detections: Detections, features: np.ndarray | None = None
@@ -161,12 +159,10 @@ class Tracker:
         ]
         if not shown:
             return []
-        boxes = xyah_to_xyxy(np.stack([t.mean[:4] for t in shown]))
+        boxes = xyah_to_xyxy(np.array([t.mean for t in shown])[:, :4])
         return [
-            TrackOutput(
-                t.track_id, boxes[i], t.detection_index, t.time_since_update, t.cls, t.score
-            )
-            for i, t in enumerate(shown)
+            TrackOutput(t.track_id, box, t.detection_index, t.time_since_update, t.cls, t.score)
+            for t, box in zip(shown, boxes, strict=True)
         ]
 
     # --- internals ------------------------------------------------------------------------
@@ -174,8 +170,11 @@ class Tracker:
     def _valid_indices(self, detections: Detections) -> np.ndarray:
         """Indices of the detections the tracker uses: tracked class, confident, valid box."""
         b = detections.boxes_xyxy
-        ok = np.isin(detections.classes, self.config.classes)
-        ok &= detections.scores >= self.config.min_confidence
+        ok = detections.scores >= self.config.min_confidence
+        tracked = np.zeros(len(detections), bool)
+        for cls in self.config.classes:  # a class or two: cheaper than np.isin's set logic
+            tracked |= detections.classes == cls
+        ok &= tracked
         ok &= np.all(np.isfinite(b), axis=1)
         ok &= (b[:, 2] > b[:, 0]) & (b[:, 3] > b[:, 1])
         return np.flatnonzero(ok)
@@ -191,27 +190,23 @@ class Tracker:
         """Correct every matched track (at once, or one by one to re-update after a gap)."""
         if not matches:
             return
+        kept_scores, kept_index = scores[keep].tolist(), keep.tolist()
         reupdate = self.config.reupdate_after_gap
-        single = [(k, d) for k, d in matches if reupdate and self.tracks[k].time_since_update > 1]
-        batch = [
-            (k, d) for k, d in matches if not (reupdate and self.tracks[k].time_since_update > 1)
-        ]
-        for k, d in single:
-            feature = None if feats is None else feats[d]
-            self.tracks[k].update(
-                self.kf, xyah[d], feature, float(scores[keep[d]]), int(keep[d]), True
-            )
+        batch: list[tuple[Track, int]] = []
+        for k, d in matches:
+            track = self.tracks[k]
+            if reupdate and track.time_since_update > 1:
+                feature = None if feats is None else feats[d]
+                track.update(self.kf, xyah[d], feature, kept_scores[d], kept_index[d], True)
+            else:
+                batch.append((track, d))
         if not batch:
             return
-        ks, ds = (list(v) for v in zip(*batch, strict=True))
-        means = np.stack([self.tracks[k].mean for k in ks])
-        covs = np.stack([self.tracks[k].covariance for k in ks])
-        means, covs = self.kf.update_batch(means, covs, xyah[ds])
-        for i, (k, d) in enumerate(batch):
+        tracks, ds = (list(v) for v in zip(*batch, strict=True))
+        means, covs = self.kf.update_batch(*_stacked_states(tracks), xyah[ds])
+        for track, d, mean, cov in zip(tracks, ds, means, covs, strict=True):
             feature = None if feats is None else feats[d]
-            self.tracks[k].set_updated(
-                means[i], covs[i], xyah[d], feature, float(scores[keep[d]]), int(keep[d])
-            )
+            track.set_updated(mean, cov, xyah[d], feature, kept_scores[d], kept_index[d])
 
     def _frame_costs(
         self, xyah: np.ndarray, feats: np.ndarray | None
@@ -225,9 +220,7 @@ class Tracker:
         if not n_tracks or not len(xyah):
             empty = np.zeros((n_tracks, len(xyah)))
             return empty, empty
-        means = np.stack([t.mean for t in self.tracks])
-        covs = np.stack([t.covariance for t in self.tracks])
-        gating = self.kf.gating_distance_batch(means, covs, xyah)
+        gating = self.kf.gating_distance_batch(*_stacked_states(self.tracks), xyah)
         if feats is None:
             return gating, gating / c.gating_threshold
         targets = [t.track_id for t in self.tracks]
@@ -269,8 +262,10 @@ class Tracker:
             rows, cols = np.ix_(np.asarray(track_indices), np.asarray(det_indices))
             return linear_assignment.gate_cost_matrix(cost, gating[rows, cols], c.gating_threshold)
 
-        confirmed = [i for i, t in enumerate(self.tracks) if t.is_confirmed()]
-        unconfirmed = [i for i, t in enumerate(self.tracks) if not t.is_confirmed()]
+        confirmed: list[int] = []
+        unconfirmed: list[int] = []
+        for i, track in enumerate(self.tracks):
+            (confirmed if track.is_confirmed() else unconfirmed).append(i)
         matches_a, unmatched_a, unmatched_dets = linear_assignment.matching_cascade(
             gated_metric,
             max_cascade_cost,
@@ -320,14 +315,22 @@ class Tracker:
         """Move each confirmed track's pending features into its gallery, once each."""
         features: list[np.ndarray] = []
         targets: list[int] = []
+        active: list[int] = []
         for track in self.tracks:
             if not track.is_confirmed():
                 continue
-            features += track.features
-            targets += [track.track_id] * len(track.features)
-            track.features = []
-        active = [t.track_id for t in self.tracks if t.is_confirmed()]
-        if not features and not self.metric.galleries:
+            active.append(track.track_id)
+            if track.features:
+                features += track.features
+                targets += [track.track_id] * len(track.features)
+                track.features = []
+        if not features and not self.metric.n_galleries:
             return  # no appearance (or nothing new, nothing held)
         dim = features[0].shape[0] if features else 0
         self.metric.partial_fit(np.reshape(features, (len(features), dim)), targets, active)
+
+
+def _stacked_states(tracks: Sequence[Track]) -> tuple[np.ndarray, np.ndarray]:
+    """(T, 8) means and (T, 8, 8) covariances of ``tracks`` (at least one), for the batched
+    filter steps (np.array: a third of np.stack's overhead on forty small arrays)."""
+    return np.array([t.mean for t in tracks]), np.array([t.covariance for t in tracks])

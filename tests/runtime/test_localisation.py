@@ -11,7 +11,13 @@ from hypothesis import strategies as st
 
 from strawpick.config import ConfigError
 from strawpick.geometry import make_transform, rotation_z, transform_points
-from strawpick.runtime.localisation import LocalisationConfig, localise, pixel_ranges
+from strawpick.runtime.localisation import (
+    LocalisationConfig,
+    colour_mask,
+    localise,
+    mean_depths,
+    pixel_ranges,
+)
 
 _spec = importlib.util.spec_from_file_location(
     "synthetic_scenes", pathlib.Path(__file__).with_name("synthetic_scenes.py")
@@ -147,3 +153,56 @@ def test_config_rejects_bad_values():
         LocalisationConfig(min_saturation=300)
     with pytest.raises(ValueError, match="min_depth"):
         LocalisationConfig(min_depth=1.0, max_depth=0.5)
+
+
+def _mean_depths_box_by_box(color, depth, boxes, ripe, config):
+    """Steps 1-3 the plain way: each box's own crop thresholded and averaged on its own."""
+    height, width = depth.shape
+    n = len(boxes)
+    mean, count, ok = np.full(n, np.nan), np.zeros(n, np.int64), np.zeros(n, bool)
+    for i, (u0, v0, u1, v1) in enumerate(pixel_ranges(boxes, width, height)):
+        if u1 == u0 or v1 == v0:
+            continue
+        d = depth[v0:v1, u0:u1]
+        with np.errstate(invalid="ignore"):
+            in_range = (d >= config.min_depth) & (d <= config.max_depth)
+        kept = colour_mask(color[v0:v1, u0:u1], ripe[i], config) & in_range
+        count[i] = kept.sum()
+        area = (u1 - u0) * (v1 - v0)
+        ok[i] = count[i] >= max(config.min_pixels, config.min_fraction * area, 1)
+        if ok[i]:
+            mean[i] = d[kept].astype(np.float64).sum() / count[i]
+    return mean, count, ok
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 2**16), n=st.integers(0, 25))
+def test_strips_equal_box_by_box_thresholding(seed, n):
+    rng = np.random.default_rng(seed)
+    color = rng.integers(0, 256, (120, 160, 3)).astype(np.uint8)
+    color[rng.random((120, 160)) < 0.4] = scenes.RED
+    color[rng.random((120, 160)) < 0.2] = scenes.GREEN
+    config = LocalisationConfig(min_pixels=3, min_fraction=0.01)
+    depth = rng.uniform(0.0, 2.5, (120, 160)).astype(np.float32)
+    depth[rng.random(depth.shape) < 0.1] = np.nan
+    depth[rng.random(depth.shape) < 0.1] = 0.0
+    depth[rng.random(depth.shape) < 0.05] = np.float32(config.min_depth)  # the range's edges
+    depth[rng.random(depth.shape) < 0.05] = np.float32(config.max_depth)
+    # boxes overlapping each other and the image's edges, some empty or inverted
+    corner = rng.uniform(-20, 170, (n, 2))
+    boxes = np.concatenate([corner, corner + rng.uniform(-5, 60, (n, 2))], axis=1)
+    ripe = rng.random(n) < 0.6
+    mean, count, ok = mean_depths(color, depth, boxes, ripe, config)
+    want_mean, want_count, want_ok = _mean_depths_box_by_box(color, depth, boxes, ripe, config)
+    np.testing.assert_array_equal(count, want_count)
+    np.testing.assert_array_equal(ok, want_ok)
+    np.testing.assert_allclose(mean, want_mean, rtol=1e-12)
+
+
+def test_a_colour_whose_boxes_hold_no_pixel_is_not_localised():
+    berry = Sphere((0.0, 0.0, 0.40), 0.015, scenes.RED)
+    color, depth, boxes = render([berry])
+    outside = np.array([[700.0, 10.0, 720.0, 30.0], [10.0, 10.0, 10.2, 30.0]])  # no pixel
+    loc = _localise(color, depth, np.concatenate([boxes, outside]), [True, False, False])
+    assert loc.localised.tolist() == [True, False, False]
+    assert loc.n_pixels[1:].tolist() == [0, 0] and np.isnan(loc.depth[1:]).all()
