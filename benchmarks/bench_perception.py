@@ -5,18 +5,21 @@ of a network does not depend on its weights) and each count of ripe berries N, a
 640x480 RGB-D scene holds N ripe berries (plus N // 3 unripe ones) that drift a little from
 frame to frame. Each frame runs the full loop of
 :class:`strawpick.runtime.perception.PerceptionLoop`:
-the ONNX detector on the frame (timed: it is the real network on the real frame), the Deep SORT
-tracker with the ONNX descriptor on all ripe crops (``--descriptor``: the shipped berry
-descriptor's architecture by default, or the original 128x64 network), and the localisation.
+the ONNX detector on the frame (timed: it is the real network on the real frame), the
+appearance features of all ripe boxes (``--descriptor``: by default ``head``, an embedding head
+on the detector's own stride-8 feature map as the shipped models do; or a crop descriptor,
+``32x32x8-relu`` the shipped berry descriptor's architecture, ``128x64x32`` the original
+network), the Deep SORT tracker and the localisation.
 Because an untrained network finds nothing meaningful, the detector wrapper returns the scene's
 true boxes after running the network, so tracking and localisation see exactly N ripe berries.
 
-Prints a table (FPS end to end and ms per step) and writes a PNG like Fig. 11b, plus the
-non-detector share at the largest N (goal: < 10% of the detector's time) and the tiny model's
-loop rate (goal: >= 25 FPS on 2 cores).
+Prints a table (FPS end to end, ms per step, and "after": the wall time from the detections to
+the snapshot, i.e. the three steps and the bookkeeping between them) and writes a PNG like Fig.
+11b, plus the share of the steps after detection at the largest N (goal: < 10% of the
+detector's time) and the tiny model's loop rate (goal: >= 25 FPS on 2 cores).
 
     .venv/bin/python benchmarks/bench_perception.py [--frames 12] [--counts 1,5,10,20,30]
-        [--descriptor 32x32x8-relu | 128x64x32]
+        [--descriptor head | 32x32x8-relu | 128x64x32] [--head-pool 2]
 
 On a machine that another job shares, pause that job for the run (``kill -STOP``, then
 ``kill -CONT``, its data-loader workers included): ONNX Runtime's two threads then have the
@@ -37,6 +40,7 @@ import numpy as np
 from strawpick.geometry import Intrinsics
 from strawpick.runtime.descriptor import OnnxDescriptor
 from strawpick.runtime.detector import DetectorConfig, OnnxDetector
+from strawpick.runtime.embedding import OnnxEmbeddingHead
 from strawpick.runtime.perception import PerceptionConfig, PerceptionLoop
 from strawpick.runtime.threads import set_runtime_threads
 from strawpick.types import Detections, RGBDFrame
@@ -45,8 +49,9 @@ INTR = Intrinsics(640, 480, 615.0, 615.0, 320.0, 240.0)
 CACHE = Path(os.environ.get("STRAWPICK_BENCH_CACHE", "/tmp/strawpick-bench"))
 
 
-def export_models(size: int, descriptor: str) -> dict:
-    """ONNX files of both bundled cfgs at ``size`` and the descriptor (cached)."""
+def export_models(size: int, descriptor: str, head_pool: int = 1) -> dict:
+    """ONNX files of both bundled cfgs at ``size`` and the descriptor (cached). ``descriptor``
+    "head" gives, per cfg, an embedding head on that detector's feature map instead."""
     import torch
 
     from strawpick.export.onnx_export import (
@@ -70,6 +75,10 @@ def export_models(size: int, descriptor: str) -> dict:
             with contextlib.redirect_stdout(io.StringIO()):
                 export_detector(model, path, config)
         paths[name] = path
+        if descriptor == "head":
+            paths[f"head:{name}"] = export_head(name, path, size, head_pool)
+    if descriptor == "head":
+        return paths
     h, w, c, activation = parse_descriptor(descriptor)
     path = CACHE / f"descriptor-{h}x{w}-w{c}-{activation}.onnx"
     if not path.exists():
@@ -87,6 +96,45 @@ def export_models(size: int, descriptor: str) -> dict:
             )
     paths["descriptor"] = path
     return paths
+
+
+def export_head(name: str, detector_path: Path, size: int, pool: int) -> Path:
+    """A random embedding head on ``name``'s exported detector (its cfg layer of stride 8,
+    the one the shipped head reads for yolov4-tiny; the same layer index for both cfgs would
+    not be comparable, so the layer is looked up per cfg)."""
+    import torch
+
+    from strawpick.export.embedding_export import (
+        export_embedding_head,
+        find_layer_tensor,
+        head_meta,
+    )
+    from strawpick.models.darknet import Darknet
+    from strawpick.models.embedding_head import EmbeddingHead, EmbeddingHeadConfig
+    from strawpick.models.zoo import resolve_cfg
+    from strawpick.runtime.onnx_meta import read_meta
+
+    path = CACHE / f"{name}-{size}-head-p{pool}.onnx"
+    if path.exists():
+        return path
+    torch.manual_seed(0)
+    model = Darknet.from_file(str(resolve_cfg(name))).eval()
+    with torch.no_grad():
+        outputs = model.forward_layers(torch.zeros(1, 3, size, size))
+    layer = STRIDE8_LAYER[name]
+    fmap = outputs[layer]
+    tensor = find_layer_tensor(detector_path, model, layer)
+    config = EmbeddingHeadConfig(layer=layer, pool=pool)
+    head = EmbeddingHead(fmap.shape[1], size // fmap.shape[2], config)
+    boxes = np.array([[10, 10, 60, 70], [100, 120, 140, 150]], np.float32)
+    with contextlib.redirect_stdout(io.StringIO()):
+        meta = head_meta(head, read_meta(detector_path), tensor)
+        export_embedding_head(head, path, meta, fmap.numpy(), boxes)
+    return path
+
+
+#: the cfg layer whose output the benchmark's heads pool: the last stride-8 backbone output
+STRIDE8_LAYER = {"yolov4-tiny-strawberry": 16, "yolov4-strawberry": 54}
 
 
 def parse_descriptor(text: str) -> tuple[int, int, int, str]:
@@ -151,13 +199,21 @@ class NetworkThenTruth:
 
 
 def measure(
-    paths: dict[str, Path], model: str, n: int, frames: int, threads: int, appearance: bool
+    paths: dict[str, Path],
+    model: str,
+    n: int,
+    frames: int,
+    threads: int,
+    appearance: bool,
+    descriptor_threads: int,
 ) -> dict:
     camera = SceneCamera(n)
     detector = OnnxDetector(paths[model], DetectorConfig(intra_op_threads=threads))
     descriptor = None
-    if appearance:
-        descriptor = OnnxDescriptor(paths["descriptor"], intra_op_threads=threads)
+    if appearance and f"head:{model}" in paths:
+        descriptor = OnnxEmbeddingHead(paths[f"head:{model}"], detector, descriptor_threads)
+    elif appearance:
+        descriptor = OnnxDescriptor(paths["descriptor"], intra_op_threads=descriptor_threads)
     wrapped = NetworkThenTruth(detector, camera)
     loop = PerceptionLoop(camera, wrapped, np.eye(4), PerceptionConfig(), descriptor)
     steps = []
@@ -191,14 +247,18 @@ def plot(rows: list[dict], path: Path) -> None:
     tiny = [r for r in rows if r["model"] == "yolov4-tiny-strawberry"] or rows
     ns = np.array([r["n"] for r in tiny])
     bottom = np.zeros(len(tiny))
-    for key in ("detect", "describe", "track", "localise"):
+    for key in ("describe", "track", "localise"):
         values = np.array([r[key] * 1000 for r in tiny])
         axes[1].bar(ns, values, bottom=bottom, label=key, width=1.5)
         bottom += values
+    after = [r["after_detect"] * 1000 for r in tiny]
+    axes[1].plot(ns, after, "ko-", label="after detection (wall)")
+    tenth = [r["detect"] * 100 for r in tiny]
+    axes[1].plot(ns, tenth, "r:", label="10% of the detector")
     axes[1].set(
         xlabel="ripe berries in view",
         ylabel="ms per frame",
-        title="yolov4-tiny-strawberry: time per step",
+        title=f"{tiny[0]['model']}: the steps after detection",
     )
     axes[1].legend(fontsize=7)
     fig.tight_layout()
@@ -210,15 +270,25 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--frames", type=int, default=12)
     parser.add_argument("--counts", default="1,5,10,15,20,25,30")
-    parser.add_argument("--threads", type=int, default=2, help="ONNX Runtime intra-op threads")
+    parser.add_argument("--threads", type=int, default=2, help="detector's ONNX Runtime threads")
+    parser.add_argument(
+        "--descriptor-threads",
+        type=int,
+        default=1,
+        help="the appearance model's threads (PerceptionConfig.descriptor_threads, default 1)",
+    )
+    parser.add_argument(
+        "--head-pool", type=int, default=1, help="RoI cells per side of the 'head' descriptor"
+    )
     parser.add_argument("--size", type=int, default=416)
     parser.add_argument("--models", default="yolov4-tiny-strawberry,yolov4-strawberry")
     parser.add_argument("--out", type=Path, default=Path("benchmarks/out/perception.png"))
     parser.add_argument(
         "--descriptor",
-        default="32x32x8-relu",
+        default="head",
         help="descriptor architecture HxWxWIDTH[-ACTIVATION]: 32x32x8-relu is the shipped "
-        "berry descriptor, 128x64x32 the original cosine metric learning network (ELU)",
+        "berry crop descriptor, 128x64x32 the original cosine metric learning network (ELU); "
+        "'head': an embedding head on the detector's own stride-8 feature map",
     )
     parser.add_argument(
         "--appearance",
@@ -228,38 +298,49 @@ def main() -> None:
     )
     args = parser.parse_args()
     set_runtime_threads(1)  # BLAS: the tracker's small matrices (runtime/threads.py)
-    h, w, c, activation = parse_descriptor(args.descriptor)
-    paths = export_models(args.size, args.descriptor)
-    print(
-        f"detector input {args.size}x{args.size}; descriptor {h}x{w} crops, width {c}, {activation}"
-    )
+    paths = export_models(args.size, args.descriptor, args.head_pool)
+    if args.descriptor == "head":
+        p = args.head_pool
+        what = f"embedding head on the detector's stride-8 map ({p}x{p} RoIAlign, linear to 128)"
+    else:
+        h, w, c, activation = parse_descriptor(args.descriptor)
+        what = f"descriptor {h}x{w} crops, width {c}, {activation}"
+    print(f"detector input {args.size}x{args.size}; {what}")
     rows = []
     print(
         f"{'model':<36} {'N':>3} {'FPS':>6} {'detect':>8} {'(net)':>7} {'describe':>9} "
         f"{'track':>7} "
-        f"{'localise':>9} {'non-det/det':>11}  (ms, median of {args.frames} frames)"
+        f"{'localise':>9} {'after':>7} {'after/det':>10}  (ms, median of {args.frames} frames)"
     )
     modes = {"on": [True], "off": [False], "both": [True, False]}[args.appearance]
     variants = [(m, a) for m in args.models.split(",") for a in modes]
     for model, appearance in variants:
         label = model + ("" if appearance else " (no descr.)")
         for n in (int(v) for v in args.counts.split(",")):
-            r = measure(paths, model, n, args.frames, args.threads, appearance)
+            r = measure(
+                paths,
+                model,
+                n,
+                args.frames,
+                args.threads,
+                appearance,
+                args.descriptor_threads,
+            )
             r.update(model=label, n=n)
             rows.append(r)
-            non_det = r["describe"] + r["track"] + r["localise"]
+            non_det = r["after_detect"]
             print(
                 f"{label:<36} {n:>3} {1 / r['total']:>6.1f} {r['detect'] * 1e3:>8.1f} "
                 f"{r['network'] * 1e3:>7.1f} {r['describe'] * 1e3:>9.2f} {r['track'] * 1e3:>7.2f} "
-                f"{r['localise'] * 1e3:>9.2f} {non_det / r['detect']:>10.1%}"
+                f"{r['localise'] * 1e3:>9.2f} {non_det * 1e3:>7.2f} {non_det / r['detect']:>10.1%}"
             )
     plot(rows, args.out)
     print(f"wrote {args.out}")
     for model in sorted({r["model"] for r in rows}):
         last = max((r for r in rows if r["model"] == model), key=lambda r: r["n"])
-        non_det = last["describe"] + last["track"] + last["localise"]
+        non_det = last["after_detect"]
         print(
-            f"{model}: at {last['n']} berries the non-detector part is "
+            f"{model}: at {last['n']} berries the steps after detection take "
             f"{non_det / last['detect']:.1%} of the detector's time (goal < 10%); "
             f"localisation alone {last['localise'] / last['detect']:.1%}; "
             f"loop {1 / last['total']:.1f} FPS"

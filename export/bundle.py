@@ -21,6 +21,7 @@ from strawpick.runtime.bundle import (
     PICKING,
     Bundle,
     BundleError,
+    check_appearance_model,
     load_bundle,
     write_manifest,
 )
@@ -55,8 +56,8 @@ def make_bundle(
         shutil.rmtree(out)
     if read_meta(detector).kind != "detector":
         raise BundleError(f"{detector}: not a detector model")
-    if descriptor is not None and read_meta(descriptor).kind != "descriptor":
-        raise BundleError(f"{descriptor}: not a descriptor model")
+    if descriptor is not None:
+        check_appearance_model(Path(descriptor), Path(detector))
     perception = (
         load_yaml(PerceptionConfig, perception_config) if perception_config else PerceptionConfig()
     )

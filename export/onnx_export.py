@@ -143,18 +143,31 @@ def _torch_export(
     dynamic: Any = None
     if dynamic_batch:
         dynamic = ({0: torch.export.Dim("batch", min=1, max=1024)},)
+    _torch_export_inputs(module, (example,), path, ["images"], output_names, dynamic, opset)
+
+
+def _torch_export_inputs(
+    module: nn.Module,
+    examples: tuple[torch.Tensor, ...],
+    path: Path,
+    input_names: list[str],
+    output_names: list[str],
+    dynamic_shapes: Any,
+    opset: int,
+) -> None:
+    """torch.onnx.export (dynamo) of ``module`` on ``examples``, saved and checked."""
     path.parent.mkdir(parents=True, exist_ok=True)
     # The exporter reports its progress on stdout; keep a CLI's output to our own lines.
     with contextlib.redirect_stdout(io.StringIO()), warnings.catch_warnings():
         warnings.simplefilter("ignore")
         program = torch.onnx.export(
             module,
-            (example,),
+            examples,
             dynamo=True,
             opset_version=opset,
-            input_names=["images"],
+            input_names=input_names,
             output_names=output_names,
-            dynamic_shapes=dynamic,
+            dynamic_shapes=dynamic_shapes,
             external_data=False,
             verbose=False,
         )

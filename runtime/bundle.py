@@ -4,7 +4,8 @@ A bundle is a folder::
 
     manifest.json       format, versions, and the sha256 and size of every file below
     detector.onnx       the detector (strawpick metadata inside)
-    descriptor.onnx     the appearance descriptor (optional: without it Deep SORT runs on motion)
+    descriptor.onnx     the appearance model (optional: without it Deep SORT runs on motion): a
+                        crop descriptor, or an embedding head on detector.onnx's feature map
     perception.yaml     PerceptionConfig: detector thresholds and threads, tracker, localisation
     picking.yaml        PickingConfig: method, gripper, planner, control, arm
     calibration.yaml    the camera -> arm extrinsic (strawpick.runtime.calibration format)
@@ -155,6 +156,21 @@ def verify_models(folder: Path, manifest: Mapping[str, Any]) -> None:
                 )
 
 
+def check_appearance_model(descriptor: Path, detector: Path) -> None:
+    """Raise BundleError unless ``descriptor`` is a crop descriptor, or an embedding head
+    trained on ``detector`` (:func:`strawpick.runtime.embedding.check_head_matches`)."""
+    from strawpick.runtime.embedding import check_head_matches
+
+    try:
+        meta = read_meta(descriptor)
+        if meta.kind == "embedding_head":
+            check_head_matches(meta, read_meta(detector), str(descriptor))
+        elif meta.kind != "descriptor":
+            raise MetadataError(f"{descriptor}: a {meta.kind} model, not an appearance model")
+    except MetadataError as exc:
+        raise BundleError(str(exc)) from None
+
+
 def load_bundle(folder: str | Path) -> Bundle:
     """Verify and load a bundle (see the module doc for what is refused)."""
     folder = Path(folder)
@@ -168,6 +184,8 @@ def load_bundle(folder: str | Path) -> Bundle:
     except (ConfigError, CalibrationError) as exc:
         raise BundleError(str(exc)) from None
     has_descriptor = DESCRIPTOR in manifest["files"]
+    if has_descriptor:
+        check_appearance_model(folder / DESCRIPTOR, folder / DETECTOR)
     return Bundle(
         folder,
         manifest,
@@ -181,16 +199,16 @@ def load_bundle(folder: str | Path) -> Bundle:
 
 def perception_loop(bundle: Bundle, camera: Any) -> Any:
     """The perception loop a bundle describes, on ``camera`` (ONNX detector and descriptor)."""
-    from strawpick.runtime.descriptor import OnnxDescriptor
     from strawpick.runtime.detector import OnnxDetector
+    from strawpick.runtime.embedding import appearance_model
     from strawpick.runtime.perception import PerceptionLoop
 
     config = bundle.perception
     detector = OnnxDetector(bundle.detector_path, config.detector)
     descriptor = None
     if bundle.descriptor_path is not None and config.use_descriptor:
-        descriptor = OnnxDescriptor(
-            bundle.descriptor_path, config.descriptor_threads, providers=config.detector.providers
+        descriptor = appearance_model(
+            bundle.descriptor_path, detector, config.descriptor_threads, config.detector.providers
         )
     return PerceptionLoop(
         camera, detector, bundle.camera_to_arm, config, descriptor, detector.class_names

@@ -17,7 +17,8 @@ it); ``exact_preprocess=True`` uses the numpy path.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from collections.abc import Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
@@ -35,6 +36,7 @@ from strawpick.preprocess import (
 )
 from strawpick.runtime.decode import decode_heads, select_detections
 from strawpick.runtime.fp16 import upcast_fp16
+from strawpick.runtime.graph_outputs import expose_outputs
 from strawpick.runtime.onnx_meta import MetadataError, ModelMeta, read_meta
 from strawpick.types import Detections
 
@@ -92,11 +94,13 @@ def make_session(
     providers: str,
     spinning: bool = False,
     upcast_fp16_on_cpu: bool = True,
+    extra_outputs: Sequence[str] = (),
 ) -> ort.InferenceSession:
     """An InferenceSession with the runtime's thread and optimisation settings.
 
     On the CPU provider alone an fp16 model runs in fp32 (``runtime/fp16.py``: ONNX Runtime's
-    CPU fp16 path is slower), unless ``upcast_fp16_on_cpu`` is False.
+    CPU fp16 path is slower), unless ``upcast_fp16_on_cpu`` is False. ``extra_outputs`` names
+    intermediate tensors returned after the model's own outputs (``runtime/graph_outputs.py``).
     """
     options = ort.SessionOptions()
     options.add_session_config_entry("session.intra_op.allow_spinning", "1" if spinning else "0")
@@ -108,6 +112,8 @@ def make_session(
     model: str | bytes = str(path)
     if upcast_fp16_on_cpu and chosen == ["CPUExecutionProvider"]:
         model = upcast_fp16(path) or model
+    if extra_outputs:
+        model = expose_outputs(model, extra_outputs)
     return ort.InferenceSession(model, options, providers=chosen)
 
 
@@ -133,27 +139,61 @@ def fast_preprocess(image_rgb: np.ndarray, info: LetterboxInfo) -> np.ndarray:
     return np.ascontiguousarray(resized.transpose(2, 0, 1))
 
 
-class OnnxDetector:
-    """A strawpick detector ONNX file on ONNX Runtime; implements the perception Detector."""
+@dataclass(frozen=True)
+class DetectedFrame:
+    """What the detector's last run saw of one image: the image itself (the caller's array,
+    not a copy: consumers compare it by identity), where it went in the network input, and
+    the extra outputs of that run (name -> (C, H, W) array) that were asked for."""
 
-    def __init__(self, path: str | Path, config: DetectorConfig | None = None) -> None:
+    image: np.ndarray
+    info: LetterboxInfo
+    extra: dict[str, np.ndarray] = field(default_factory=dict)
+
+
+class OnnxDetector:
+    """A strawpick detector ONNX file on ONNX Runtime; implements the perception Detector.
+
+    extra_outputs: intermediate tensors of the graph to return with every run (an embedding
+    head's feature map); :attr:`last_frames` holds them per image of the last detect_batch.
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        config: DetectorConfig | None = None,
+        extra_outputs: Sequence[str] = (),
+    ) -> None:
         self.path = Path(path)
         self.config = config or DetectorConfig()
-        c = self.config
-        self.session = make_session(
-            path,
-            c.intra_op_threads,
-            c.graph_optimization,
-            c.providers,
-            c.allow_spinning,
-            c.upcast_fp16_on_cpu,
-        )
+        self._open(tuple(extra_outputs))
         self.meta: ModelMeta = read_meta(self.session)
         if self.meta.kind != "detector":
             raise MetadataError(f"{path}: a {self.meta.kind} model, not a detector")
         self.input_name = self.session.get_inputs()[0].name
         #: seconds spent in the last detect_batch: "preprocess", "network", "postprocess"
         self.last_timing: dict[str, float] = {}
+        #: one entry per image of the last detect_batch
+        self.last_frames: list[DetectedFrame] = []
+
+    def _open(self, extra_outputs: tuple[str, ...]) -> None:
+        c = self.config
+        self.session = make_session(
+            self.path,
+            c.intra_op_threads,
+            c.graph_optimization,
+            c.providers,
+            c.allow_spinning,
+            c.upcast_fp16_on_cpu,
+            extra_outputs,
+        )
+        self.extra_outputs = extra_outputs
+        self._n_own_outputs = len(self.session.get_outputs()) - len(extra_outputs)
+
+    def add_outputs(self, names: Sequence[str]) -> None:
+        """Also return the tensors ``names`` from now on (the session is rebuilt once)."""
+        wanted = self.extra_outputs + tuple(n for n in names if n not in self.extra_outputs)
+        if wanted != self.extra_outputs:
+            self._open(wanted)
 
     @property
     def class_names(self) -> tuple[str, ...]:
@@ -178,6 +218,10 @@ class OnnxDetector:
 
     def run(self, batch: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(B, 3, H, W) network inputs -> boxes (B, N, 4) xyxy input pixels, scores (B, N, C)."""
+        return self._run(batch)[:2]
+
+    def _run(self, batch: np.ndarray) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
+        """:meth:`run` and the (B, ...) extra outputs, in ``extra_outputs`` order."""
         m = self.meta
         n = len(batch)
         if not m.dynamic_batch and n != m.batch_size:
@@ -187,13 +231,17 @@ class OnnxDetector:
         step = len(batch) if m.dynamic_batch else m.batch_size
         for start in range(0, len(batch), step):
             outputs.append(self.session.run(None, {self.input_name: batch[start : start + step]}))
-        heads = [np.concatenate([o[k] for o in outputs])[:n] for k in range(len(outputs[0]))]
+        if len(outputs) == 1:  # one call (the loop's case): no copies
+            tensors = [t[:n] for t in outputs[0]]
+        else:
+            tensors = [np.concatenate([o[k] for o in outputs])[:n] for k in range(len(outputs[0]))]
+        heads, extra = tensors[: self._n_own_outputs], tensors[self._n_own_outputs :]
         if m.output == "raw":
             boxes, scores = decode_heads(heads, m.heads)
         else:
             boxes, scores = heads[0], heads[1]
         # Not clipped before NMS: darknet suppresses on the unclipped boxes and clips after.
-        return boxes, scores
+        return boxes, scores, extra
 
     def detect_batch(self, images_rgb: list[np.ndarray]) -> list[Detections]:
         """Detections for each (H, W, 3) uint8 RGB image, boxes in that image's pixels."""
@@ -202,8 +250,14 @@ class OnnxDetector:
         t0 = time.perf_counter()
         prepared = [self.prepare(im) for im in images_rgb]
         t1 = time.perf_counter()
-        boxes, scores = self.run(np.stack([p[0] for p in prepared]))
+        boxes, scores, extra = self._run(np.stack([p[0] for p in prepared]))
         t2 = time.perf_counter()
+        self.last_frames = [
+            DetectedFrame(
+                im, info, dict(zip(self.extra_outputs, (e[i] for e in extra), strict=True))
+            )
+            for i, (im, (_, info)) in enumerate(zip(images_rgb, prepared, strict=True))
+        ]
         c, m = self.config, self.meta
         result = []
         for i, (_, info) in enumerate(prepared):

@@ -56,15 +56,23 @@ class HeadMeta:
 class ModelMeta:
     """What a strawpick ONNX model says about itself.
 
-    kind: "detector" or "descriptor". input_width / input_height: the network input in pixels.
+    kind: "detector", "descriptor" (the crop network) or "embedding_head" (appearance features
+    pooled from one of a detector's own feature maps, :mod:`strawpick.runtime.embedding`).
+    input_width / input_height: the network input in pixels (for a head: its detector's).
     resize: "letterbox" (aspect kept, grey padding) or "resize" (stretched, darknet's default).
     input_scale / input_mean / input_std: pixel -> input value as ``(p * scale - mean) / std``
     per RGB channel. output: "raw" (one (B, A, 5+C, H, W) tensor per head), "decoded"
     (boxes (B, N, 4) xyxy input pixels and scores (B, N, C)) or "features" (descriptor).
     nms_kind / beta_nms: the NMS the cfg's last [yolo] layer names (greedy IoU or DIoU).
+
+    An embedding head also names its source: ``source_tensor`` (the detector graph's tensor it
+    pools from), ``source_layer`` (that tensor's cfg layer index), ``source_stride`` (input
+    pixels per cell), ``source_channels``, ``pool`` (RoI cells per side) and the detector it
+    was trained on, ``detector_version`` and ``detector_config_hash`` (that detector's
+    ``model_version`` and ``train_config_hash``): the runtime refuses any other detector.
     """
 
-    kind: Literal["detector", "descriptor"]
+    kind: Literal["detector", "descriptor", "embedding_head"]
     input_width: int
     input_height: int
     output: Literal["raw", "decoded", "features"]
@@ -84,6 +92,13 @@ class ModelMeta:
     train_config_hash: str = ""
     strawpick_version: str = ""
     precision: Literal["fp32", "fp16", "int8"] = "fp32"
+    source_tensor: str = ""
+    source_layer: int = -1
+    source_stride: int = 0
+    source_channels: int = 0
+    pool: int = 0
+    detector_version: str = ""
+    detector_config_hash: str = ""
     format_version: int = META_FORMAT_VERSION
 
     def __post_init__(self) -> None:
@@ -97,8 +112,15 @@ class ModelMeta:
                 raise MetadataError("ModelMeta.class_names: a detector needs class names")
             if self.output == "raw" and not self.heads:
                 raise MetadataError("ModelMeta.heads: a raw-output detector needs its heads")
-        if self.kind == "descriptor" and self.feature_dim <= 0:
+        if self.kind in ("descriptor", "embedding_head") and self.feature_dim <= 0:
             raise MetadataError(f"ModelMeta.feature_dim: expected > 0, got {self.feature_dim}")
+        if self.kind == "embedding_head" and not (
+            self.source_tensor and self.source_stride > 0 and self.pool > 0
+        ):
+            raise MetadataError(
+                "ModelMeta: an embedding head needs source_tensor, source_stride > 0 and "
+                f"pool > 0, got {self.source_tensor!r}, {self.source_stride}, {self.pool}"
+            )
         if self.format_version != META_FORMAT_VERSION:
             raise MetadataError(
                 f"ModelMeta.format_version: this strawpick reads version {META_FORMAT_VERSION}, "

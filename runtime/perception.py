@@ -2,7 +2,7 @@
 
 One call of :meth:`PerceptionLoop.snapshot` is one round of the paper's Fig. 3 loop: grab a frame
 only now (the paper's loop grabs when the network starts a new round), detect, track the ripe
-berries with Deep SORT (appearance features of all crops of the frame in one batch), localise
+berries with Deep SORT (appearance features of all boxes of the frame in one batch), localise
 every berry by colour thresholding and mean depth, and return a :class:`Snapshot` in the arm
 frame with the time spent in each step.
 
@@ -51,9 +51,8 @@ class FeatureExtractor(Protocol):
 class PerceptionConfig:
     """The loop's parameters (``perception.yaml`` of a bundle). ``detector`` configures the
     ONNX detector when the loop is built from model files (ignored for other detectors);
-    descriptor_threads: ONNX Runtime intra-op threads of the descriptor. use_descriptor: False
-    runs Deep SORT on motion and IoU only (the descriptor costs ~30 ms per crop on one CPU
-    core, see docs/perception.md), even when a bundle has one."""
+    descriptor_threads: ONNX Runtime intra-op threads of the appearance model. use_descriptor:
+    False runs Deep SORT on motion and IoU only, even when a bundle has an appearance model."""
 
     detector: DetectorConfig = field(default_factory=DetectorConfig)
     descriptor_threads: int = spec(1, lo=0, hi=256)
@@ -120,8 +119,11 @@ class PerceptionLoop:
         return self.step().snapshot
 
     def step(self) -> PerceptionStep:
-        """One round of the loop on a freshly grabbed frame."""
-        latency: dict[str, float] = {}
+        """One round of the loop on a freshly grabbed frame.
+
+        Latencies (seconds): grab, detect, describe, track, localise, after_detect (the last
+        three together: what the steps after the detector cost the loop) and total.
+        """
         t0 = time.perf_counter()
         frame = self.camera.grab()
         t1 = time.perf_counter()
@@ -146,8 +148,8 @@ class PerceptionLoop:
         )
         berries = self._berries(detections, track_ids, loc)
         t5 = time.perf_counter()
-        latency.update(grab=t1 - t0, detect=t2 - t1, describe=t3 - t2, track=t4 - t3)
-        latency.update(localise=t5 - t4, total=t5 - t0)
+        latency = {"grab": t1 - t0, "detect": t2 - t1, "describe": t3 - t2, "track": t4 - t3}
+        latency.update(localise=t5 - t4, after_detect=t5 - t2, total=t5 - t0)
         snapshot = self._snapshot(frame.timestamp, berries, latency)
         self.last = PerceptionStep(frame, detections, track_ids, loc, snapshot)
         return self.last
@@ -169,20 +171,20 @@ class PerceptionLoop:
     def _berries(
         self, detections: Detections, track_ids: np.ndarray, loc: Localisation
     ) -> tuple[Berry3D, ...]:
-        berries = []
-        for i in np.flatnonzero(loc.localised):
-            cls = "ripe" if detections.classes[i] == self.config.ripe_class else "unripe"
-            tid = int(track_ids[i])
-            berries.append(
-                Berry3D(
-                    Box3D(loc.centre_arm[i], loc.size[i]),
-                    cls,
-                    float(detections.scores[i]),
-                    tid if tid >= 0 else None,
-                    detections.boxes_xyxy[i].astype(np.float64),
-                )
+        """The localised detections as berries, in detection order (their boxes validated all
+        at once by :meth:`Box3D.from_rows`; scalars read as Python values in one go)."""
+        rows = np.flatnonzero(loc.localised)
+        boxes = Box3D.from_rows(loc.centre_arm[rows], loc.size[rows])
+        ripe = (detections.classes[rows] == self.config.ripe_class).tolist()
+        scores = detections.scores[rows].tolist()
+        ids = track_ids[rows].tolist()
+        image_boxes = detections.boxes_xyxy[rows].astype(np.float64)
+        return tuple(
+            Berry3D(box, "ripe" if r else "unripe", score, tid if tid >= 0 else None, image_box)
+            for box, r, score, tid, image_box in zip(
+                boxes, ripe, scores, ids, image_boxes, strict=True
             )
-        return tuple(berries)
+        )
 
     def _snapshot(
         self, timestamp: float, berries: tuple[Berry3D, ...], latency: dict[str, float]

@@ -17,7 +17,14 @@ def _configure(p: argparse.ArgumentParser) -> None:
         choices=("gt-noisy", "det"),
         help="tracker input: jittered ground truth with misses (default) or det/det.txt",
     )
-    p.add_argument("--descriptor", type=Path, help="descriptor ONNX (default: no appearance)")
+    p.add_argument(
+        "--descriptor",
+        type=Path,
+        help="appearance model ONNX: a crop descriptor or an embedding head (default: none)",
+    )
+    p.add_argument(
+        "--detector", type=Path, help="the detector ONNX an embedding head reads its map from"
+    )
     p.add_argument("--out", type=Path, help="output folder (default runs/eval_tracker)")
     p.add_argument("--tracker", type=Path, help="YAML with TrackerConfig fields")
     p.add_argument("--deep-sort-defaults", action="store_true", help="deep_sort's motion noise")
@@ -32,6 +39,7 @@ def _run(args: argparse.Namespace) -> int:
 
     from strawpick.config import ConfigError, from_mapping, load_yaml, to_mapping
     from strawpick.datasets.mot import MotFormatError
+    from strawpick.runtime.onnx_meta import MetadataError
     from strawpick.runtime.tracking.tracker import TrackerConfig
     from strawpick.sim_eval.tracking_eval import TrackingEvalConfig, evaluate_mot_sequences
 
@@ -48,6 +56,7 @@ def _run(args: argparse.Namespace) -> int:
             "out": args.out,
             "detections": args.detections,
             "descriptor": args.descriptor,
+            "detector": args.detector,
             "classes": args.classes,
             "min_visibility": args.min_visibility,
             "seed": args.seed,
@@ -60,7 +69,7 @@ def _run(args: argparse.Namespace) -> int:
         )
         cfg = type(cfg)(**{**cfg.__dict__, "tracker": tracker})
         result = evaluate_mot_sequences(cfg)
-    except (ConfigError, MotFormatError, ValueError, OSError) as exc:
+    except (ConfigError, MotFormatError, MetadataError, ValueError, OSError) as exc:
         print(f"strawpick eval tracker: {exc}", file=sys.stderr)
         return 2
     print(f"{'sequence':<24} {'MOTA':>7} {'IDF1':>7} {'IDsw':>6} {'frag':>6}")

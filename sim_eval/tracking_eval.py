@@ -141,8 +141,11 @@ class TrackingEvalConfig:
     detections: ``det`` reads det/det.txt (boxes without a class, as in MOTChallenge's own
     files, are taken as class ``det_class``);
     ``gt-noisy`` makes detections from gt.txt with ``box_noise`` x height pixel jitter, a
-    ``p_miss`` chance per box of a missed detection and scores of 1. classes: MOT class
-    numbers evaluated (strawpick's: 1 ripe, 2 unripe; MOTChallenge: 1 pedestrian).
+    ``p_miss`` chance per box of a missed detection and scores of 1. descriptor: the appearance
+    model (a crop descriptor, or an embedding head, which also needs its ``detector``; the
+    detector then runs on every frame for its feature map, while the boxes stay those above).
+    classes: MOT class numbers evaluated (strawpick's: 1 ripe, 2 unripe; MOTChallenge: 1
+    pedestrian).
     """
 
     sequences: Path
@@ -150,6 +153,7 @@ class TrackingEvalConfig:
     detections: str = "gt-noisy"
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
     descriptor: Path | None = None
+    detector: Path | None = None
     classes: tuple[int, ...] = spec((1,), lo=0)
     min_visibility: float = spec(0.0, lo=0.0, hi=1.0)
     iou_threshold: float = spec(0.5, lo=0.01, hi=1.0)
@@ -208,16 +212,27 @@ def sequence_detections(
     return out
 
 
-def sequence_features(
-    seq_dir: Path, info: SeqInfo, detections: Sequence[Detections], descriptor: Path | None
-) -> list[np.ndarray | None]:
-    """Per frame (N, D) appearance features: the ONNX descriptor on the frame's crops, or, with
-    no descriptor, None (the tracker's motion-only cascade)."""
+def appearance(descriptor: Path | None, detector: Path | None) -> Any:
+    """The FeatureExtractor of ``descriptor`` (None: no appearance). An embedding head needs
+    its detector's file; a crop descriptor ignores ``detector``."""
     if descriptor is None:
-        return [None] * len(detections)
-    from strawpick.runtime.descriptor import OnnxDescriptor
+        return None
+    from strawpick.runtime.detector import OnnxDetector
+    from strawpick.runtime.embedding import appearance_model
+    from strawpick.runtime.onnx_meta import read_meta
 
-    model = OnnxDescriptor(descriptor)
+    if read_meta(descriptor).kind == "embedding_head" and detector is None:
+        raise ValueError(f"{descriptor}: an embedding head; name its detector (--detector)")
+    return appearance_model(descriptor, OnnxDetector(detector) if detector else None)
+
+
+def sequence_features(
+    seq_dir: Path, info: SeqInfo, detections: Sequence[Detections], model: Any
+) -> list[np.ndarray | None]:
+    """Per frame (N, D) appearance features of ``model`` (:func:`appearance`) on the frame's
+    boxes, or, with no model, None (the tracker's motion-only cascade)."""
+    if model is None:
+        return [None] * len(detections)
     return [
         model.features(read_frame(seq_dir, info, f), d.boxes_xyxy)
         for f, d in enumerate(detections, start=1)
@@ -234,10 +249,11 @@ def evaluate_mot_sequences(cfg: TrackingEvalConfig) -> dict[str, Any]:
     accs: dict[str, mm.MOTAccumulator] = {}
     tracks: dict[str, list[FrameBoxes]] = {}
     rng = np.random.default_rng(cfg.seed)
+    model = appearance(cfg.descriptor, cfg.detector)
     for seq_dir in list_sequences(cfg.sequences):
         info = read_seqinfo(seq_dir)
         detections = sequence_detections(seq_dir, info, cfg, rng)
-        features = sequence_features(seq_dir, info, detections, cfg.descriptor)
+        features = sequence_features(seq_dir, info, detections, model)
         hyp = run_tracker(zip(detections, features, strict=True), cfg.tracker)
         truth = truth_frames(
             read_mot_txt(seq_dir / "gt" / "gt.txt"), info.length, cfg.classes, cfg.min_visibility

@@ -115,6 +115,12 @@ COMMANDS: tuple[Entry, ...] = (
         "train",
     ),
     Entry(
+        ("train", "embedding-head"),
+        "strawpick.train.embedding_cli:TRAIN_EMBEDDING_HEAD",
+        "train appearance features pooled from a frozen detector's feature map",
+        "train",
+    ),
+    Entry(
         ("eval", "detector"),
         "strawpick.train.cli:EVAL_DETECTOR",
         "AP@0.5 per class, mAP@0.5:0.95, PR curves",

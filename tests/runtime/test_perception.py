@@ -44,9 +44,27 @@ def test_loop_is_a_perception_source_with_latencies():
     loop = _loop([_scene(0)])
     assert isinstance(loop, PerceptionSource)
     snap = loop.snapshot()
-    assert {"grab", "detect", "describe", "track", "localise", "total"} <= set(snap.latency_s)
+    lat = snap.latency_s
+    assert {"grab", "detect", "describe", "track", "localise", "after_detect", "total"} <= set(lat)
+    assert lat["describe"] + lat["track"] + lat["localise"] <= lat["after_detect"] <= lat["total"]
     assert len(snap.berries) == 3 and len(snap.ripe()) == 2
     assert snap.timestamp == 0.0
+
+
+def test_snapshot_berries_hold_frozen_boxes_in_detection_order():
+    loop = _loop([_scene(0)])
+    snap = loop.snapshot()
+    step = loop.last
+    localised = np.flatnonzero(step.localisation.localised)
+    assert len(snap.berries) == len(localised) == 3
+    for berry, i in zip(snap.berries, localised, strict=True):
+        for array in (berry.box.center, berry.box.size):
+            assert array.dtype == np.float64 and not array.flags.writeable
+        np.testing.assert_array_equal(berry.box.center, step.localisation.centre_arm[i])
+        np.testing.assert_array_equal(berry.box.size, step.localisation.size[i])
+        np.testing.assert_array_equal(berry.box_xyxy, step.detections.boxes_xyxy[i])
+        assert berry.box_xyxy.dtype == np.float64
+        assert berry.score == float(step.detections.scores[i])
 
 
 def test_tracked_target_in_the_arm_frame_and_obstacles():

@@ -1,0 +1,263 @@
+"""Train an embedding head (:mod:`strawpick.models.embedding_head`) on a frozen detector.
+
+Data: MOTChallenge sequences with ground-truth identities (``strawpick data synth
+--sequences N``, or a team's own labelled videos). Every frame goes through the detector's ONNX
+file on ONNX Runtime, exactly as on the robot, with the source tensor exposed
+(:mod:`strawpick.runtime.embedding`); each ground-truth box of the tracked class (visible
+enough, large enough) is RoI-pooled from that map once as labelled and ``jitters`` more times
+with its corners moved by ``jitter`` x its height (Gaussian), the detector's box noise. The
+pooled vectors are computed once; training then fits only the projection, with the cosine
+softmax classifier of the crop descriptor (:class:`strawpick.models.descriptor.CosineSoftmax`)
+over the training identities (an identity is a sequence folder's name and a track id), in
+seconds per epoch.
+
+Validation is re-identification across a gap: per validation sequence, the boxes of frames
+``1..gallery_frames`` are the gallery and those from frame ``query_from`` on the queries
+(CMC rank-1 / rank-5 and mAP, :func:`strawpick.train.reid_metrics.cmc_map`), the situation
+of a berry seen again after the gripper hid it. The best epoch by mAP is kept and exported
+with its metadata and verified against torch.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from strawpick.config import check_range, save_yaml, spec, to_mapping
+from strawpick.datasets.mot import list_sequences, read_frame, read_mot_txt, read_seqinfo
+from strawpick.export.embedding_export import export_embedding_head, find_layer_tensor, head_meta
+from strawpick.export.sources import load_detector_source, mapping_hash
+from strawpick.models.descriptor import CosineSoftmax
+from strawpick.models.embedding_head import EmbeddingHead, EmbeddingHeadConfig
+from strawpick.preprocess import boxes_image_to_network
+from strawpick.runtime.detector import DetectorConfig, OnnxDetector
+from strawpick.train.reid_metrics import cmc_map
+
+
+@dataclass(frozen=True)
+class EmbeddingTrainConfig:
+    """detector: the detector's ONNX file (the head is tied to it); cfg / weights: the darknet
+    files (or ``weights`` a training checkpoint) it was exported from, used once to find the
+    source tensor. classes: MOT class numbers whose boxes train the head (1: ripe)."""
+
+    detector: Path
+    weights: Path
+    sequences: Path
+    val_sequences: Path
+    cfg: str | None = None
+    out: Path = Path("runs/embedding_head")
+    head: EmbeddingHeadConfig = field(default_factory=EmbeddingHeadConfig)
+    classes: tuple[int, ...] = spec((1,), lo=0)
+    min_visibility: float = spec(0.5, lo=0.0, hi=1.0)
+    min_size: float = spec(12.0, unit="px", lo=1.0, help="smaller boxes (height) are skipped")
+    jitter: float = spec(0.05, lo=0.0, hi=1.0, help="box corner noise x box height")
+    jitters: int = spec(3, lo=0, hi=32, help="jittered copies per labelled box")
+    epochs: int = spec(40, lo=1, hi=10_000)
+    batch_size: int = spec(512, lo=8, hi=65_536)
+    lr: float = spec(1e-3, lo=1e-6, hi=1.0)
+    weight_decay: float = spec(1e-4, lo=0.0, hi=1.0)
+    kappa_init: float = spec(10.0, lo=0.01, hi=100.0)
+    gallery_frames: int = spec(15, unit="frames", lo=1)
+    query_from: int = spec(31, unit="frames", lo=1)
+    model_version: str = "0"
+    seed: int = 0
+    progress: bool = True
+
+    def __post_init__(self) -> None:
+        check_range(self)
+
+
+@dataclass
+class PooledSet:
+    """RoI-pooled vectors (M, C pool^2) float16 with their identities, frames and whether each
+    row is the labelled box (True) or a jittered copy."""
+
+    pooled: np.ndarray
+    ids: np.ndarray
+    frames: np.ndarray
+    exact: np.ndarray
+
+
+def pool_sequences(
+    root: Path,
+    detector: OnnxDetector,
+    source_tensor: str,
+    head: EmbeddingHead,
+    cfg: EmbeddingTrainConfig,
+    rng: np.random.Generator,
+    jitters: int,
+) -> PooledSet:
+    """Every usable ground-truth box of every sequence under ``root``, pooled (see module)."""
+    from tqdm import tqdm
+
+    pooled, ids, frames, exact = [], [], [], []
+    sequences = list_sequences(root)
+    for seq in tqdm(sequences, desc=f"pooling {root.name}", disable=not cfg.progress):
+        info = read_seqinfo(seq)
+        gt = read_mot_txt(seq / "gt" / "gt.txt")
+        keep = (gt.conf != 0) & np.isin(gt.classes, cfg.classes)
+        keep &= (gt.visibility >= cfg.min_visibility) & (gt.boxes_tlwh[:, 3] >= cfg.min_size)
+        gt = gt.select(keep)
+        for f in range(1, info.length + 1):
+            rows = gt.at_frame(f)
+            if not len(rows):
+                continue
+            image = read_frame(seq, info, f)
+            detector.detect(image)
+            frame = detector.last_frames[0]
+            boxes = [rows.boxes_xyxy]
+            heights = rows.boxes_tlwh[:, 3:4]
+            for _ in range(jitters):
+                boxes.append(
+                    rows.boxes_xyxy + rng.normal(size=(len(rows), 4)) * cfg.jitter * heights
+                )
+            b = np.concatenate(boxes)
+            fmap = torch.from_numpy(np.asarray(frame.extra[source_tensor], np.float32)[None])
+            nb = torch.from_numpy(boxes_image_to_network(b, frame.info).astype(np.float32))
+            with torch.no_grad():
+                pooled.append(head.pooled(fmap, nb).numpy().astype(np.float16))
+            ids += [f"{seq.name}/{i}" for i in rows.ids] * (1 + jitters)
+            frames += [f] * len(b)
+            exact += [True] * len(rows) + [False] * (len(b) - len(rows))
+    if not pooled:
+        raise ValueError(
+            f"{root}: no ground-truth box of classes {cfg.classes} with visibility >= "
+            f"{cfg.min_visibility} and height >= {cfg.min_size} px"
+        )
+    return PooledSet(np.concatenate(pooled), np.array(ids), np.array(frames), np.array(exact))
+
+
+def evaluate(head: EmbeddingHead, val: PooledSet, cfg: EmbeddingTrainConfig) -> dict[str, float]:
+    """Re-ID across the gap (module doc) on the labelled validation boxes."""
+    with torch.no_grad():
+        feats = head.project(torch.from_numpy(val.pooled.astype(np.float32))).numpy()
+    gallery = val.exact & (val.frames <= cfg.gallery_frames)
+    query = val.exact & (val.frames >= cfg.query_from)
+    return cmc_map(feats[query], val.ids[query], feats[gallery], val.ids[gallery])
+
+
+@dataclass
+class EmbeddingTrainResult:
+    onnx: Path
+    best: dict[str, float]
+    history: list[dict[str, float]]
+
+
+def train_embedding_head(cfg: EmbeddingTrainConfig) -> EmbeddingTrainResult:
+    """Pool the data, fit the projection, export the best epoch (writes under ``cfg.out``)."""
+    out = Path(cfg.out)
+    out.mkdir(parents=True, exist_ok=True)
+    save_yaml(cfg, out / "config.yaml")
+    torch.manual_seed(cfg.seed)
+    rng = np.random.default_rng(cfg.seed)
+    source = load_detector_source(cfg.cfg, str(cfg.weights))
+    tensor = find_layer_tensor(cfg.detector, source.model, cfg.head.layer)
+    detector = OnnxDetector(cfg.detector, DetectorConfig(), extra_outputs=[tensor])
+    blank = np.zeros((detector.meta.input_height, detector.meta.input_width, 3), np.uint8)
+    detector.detect(blank)
+    shape = detector.last_frames[0].extra[tensor].shape  # (C, H, W)
+    stride = detector.meta.input_height // shape[1]
+    head = EmbeddingHead(shape[0], stride, cfg.head)
+    print(
+        f"source: layer {cfg.head.layer} = tensor {tensor!r}, {shape[0]} channels, stride {stride}"
+    )
+    t0 = time.perf_counter()
+    train = pool_sequences(cfg.sequences, detector, tensor, head, cfg, rng, cfg.jitters)
+    val = pool_sequences(cfg.val_sequences, detector, tensor, head, cfg, rng, 0)
+    names, labels = np.unique(train.ids, return_inverse=True)
+    print(
+        f"pooled {len(train.ids)} training boxes ({len(names)} identities) and {len(val.ids)} "
+        f"validation boxes in {time.perf_counter() - t0:.0f} s"
+    )
+    classifier = CosineSoftmax(cfg.head.feature_dim, len(names), kappa_init=cfg.kappa_init)
+    params = list(head.parameters()) + list(classifier.parameters())
+    optimiser = torch.optim.Adam(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
+    x_all = torch.from_numpy(train.pooled.astype(np.float32))
+    y_all = torch.from_numpy(labels.astype(np.int64))
+    steps = math.ceil(len(y_all) / cfg.batch_size)
+    schedule = torch.optim.lr_scheduler.CosineAnnealingLR(optimiser, cfg.epochs * steps)
+    history: list[dict[str, float]] = []
+    best: dict[str, float] = {"mAP": -1.0}
+    for epoch in range(1, cfg.epochs + 1):
+        head.train()
+        order = torch.randperm(len(y_all))
+        total = 0.0
+        for k in range(steps):
+            idx = order[k * cfg.batch_size : (k + 1) * cfg.batch_size]
+            logits = classifier(head.project(x_all[idx]))
+            loss = F.cross_entropy(logits, y_all[idx]) + classifier.penalty()
+            optimiser.zero_grad()
+            loss.backward()
+            optimiser.step()
+            schedule.step()
+            total += float(loss.detach()) * len(idx)
+        head.eval()
+        row = {"epoch": float(epoch), "loss": total / len(y_all), **evaluate(head, val, cfg)}
+        history.append(row)
+        print(
+            f"epoch {epoch:>3}: loss {row['loss']:.3f} rank-1 {row['rank1']:.3f} "
+            f"rank-5 {row['rank5']:.3f} mAP {row['mAP']:.3f}"
+        )
+        if row["mAP"] > best["mAP"]:
+            best = row
+            torch.save(
+                {"config": to_mapping(cfg.head), "state": head.state_dict()}, out / "best.pt"
+            )
+    _write_history(history, out)
+    head.load_state_dict(torch.load(out / "best.pt", weights_only=True)["state"])
+    onnx_path = out / "embedding-head.onnx"
+    meta = head_meta(
+        head,
+        detector.meta,
+        tensor,
+        model_version=cfg.model_version,
+        train_config_hash=mapping_hash(to_mapping(cfg)),
+    )
+    fmap, boxes = _verification_input(cfg.val_sequences, detector, tensor, cfg)
+    export_embedding_head(head, onnx_path, meta, fmap, boxes)
+    (out / "metrics.json").write_text(json.dumps({"best": best, "history": history}, indent=2))
+    return EmbeddingTrainResult(onnx_path, best, history)
+
+
+def _verification_input(
+    root: Path, detector: OnnxDetector, tensor: str, cfg: EmbeddingTrainConfig
+) -> tuple[np.ndarray, np.ndarray]:
+    """A real validation frame's map and its labelled boxes in network pixels."""
+    for seq in list_sequences(root):
+        info = read_seqinfo(seq)
+        gt = read_mot_txt(seq / "gt" / "gt.txt")
+        rows = gt.select((gt.conf != 0) & np.isin(gt.classes, cfg.classes)).at_frame(1)
+        if len(rows) >= 2:
+            detector.detect(read_frame(seq, info, 1))
+            frame = detector.last_frames[0]
+            return frame.extra[tensor][None], boxes_image_to_network(rows.boxes_xyxy, frame.info)
+    raise ValueError(f"{root}: no frame 1 with two boxes to verify the export on")
+
+
+def _write_history(history: list[dict[str, float]], out: Path) -> None:
+    with open(out / "history.csv", "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(history[0]))
+        writer.writeheader()
+        writer.writerows(history)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    epochs = [h["epoch"] for h in history]
+    for key in ("rank1", "mAP"):
+        ax.plot(epochs, [h[key] for h in history], label=key)
+    ax.set(xlabel="epoch", ylabel="validation", title="embedding head: re-ID across the gap")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out / "history.png", dpi=110)
+    plt.close(fig)
