@@ -36,7 +36,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--model", type=Path, help="a detector ONNX file (default: the shipped models/zoo model)"
     )
-    parser.add_argument("--descriptor", type=Path, help="a descriptor ONNX file (with --model)")
+    parser.add_argument(
+        "--descriptor",
+        type=Path,
+        help="an appearance model ONNX file: a crop descriptor or an embedding head of the "
+        "detector (default with the shipped detector: its shipped embedding head)",
+    )
     parser.add_argument("--calibration", type=Path, help="camera -> arm YAML (with --model)")
     parser.add_argument("--config", type=Path, help="perception YAML (with --model)")
     parser.add_argument("--target", type=int, help="track id to follow as the target")
@@ -139,16 +144,16 @@ class _SteppedCamera:
 def _loop(args: argparse.Namespace, camera: Any, sim_extrinsic: np.ndarray | None) -> Any:
     from strawpick.runtime.bundle import load_bundle, perception_loop
     from strawpick.runtime.calibration import load_extrinsic
-    from strawpick.runtime.descriptor import OnnxDescriptor
     from strawpick.runtime.detector import OnnxDetector
+    from strawpick.runtime.embedding import appearance_model
     from strawpick.runtime.perception import PerceptionConfig, PerceptionLoop
-    from strawpick.runtime.zoo import DESCRIPTOR, DETECTOR, shipped
+    from strawpick.runtime.zoo import DETECTOR, EMBEDDING_HEAD, shipped
 
     if args.bundle is not None:
         return perception_loop(load_bundle(args.bundle), camera)
-    # no model given: the project's own shipped detector and descriptor (models/zoo)
+    # no model given: the project's own shipped detector and its embedding head (models/zoo)
     model = args.model or shipped(DETECTOR)
-    descriptor_path = args.descriptor or (None if args.model else shipped(DESCRIPTOR))
+    descriptor_path = args.descriptor or (None if args.model else shipped(EMBEDDING_HEAD))
     if args.calibration is not None:
         extrinsic = load_extrinsic(args.calibration)
     elif sim_extrinsic is not None:
@@ -158,7 +163,7 @@ def _loop(args: argparse.Namespace, camera: Any, sim_extrinsic: np.ndarray | Non
     config = load_yaml(PerceptionConfig, args.config) if args.config else PerceptionConfig()
     detector = OnnxDetector(model, config.detector)
     descriptor = (
-        OnnxDescriptor(descriptor_path, config.descriptor_threads)
+        appearance_model(descriptor_path, detector, config.descriptor_threads)
         if descriptor_path and config.use_descriptor
         else None
     )

@@ -11,6 +11,8 @@ from pathlib import Path
 
 DETECTOR = "yolov4-tiny-strawberry.fp16.onnx"
 DESCRIPTOR = "descriptor-32x32.onnx"
+#: the shipped detector's embedding head (runtime/embedding.py): appearance from its own map
+EMBEDDING_HEAD = "embedding-head-tiny.onnx"
 
 
 def zoo_dir() -> Path:

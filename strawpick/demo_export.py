@@ -112,8 +112,9 @@ def _perception_config(cfg: DemoConfig, folder: Path) -> Path | None:
 
 
 def shipped_bundle(cfg: DemoConfig, out: Path) -> str:
-    """A bundle of the shipped models (``models/zoo``) with the demo's calibration and runtime
-    config, so that the simulation runs them exactly as it runs the demo's own."""
+    """A bundle of the shipped models (``models/zoo``: the detector and its embedding head) with
+    the demo's calibration and runtime config, so that the simulation runs them exactly as it
+    runs the demo's own."""
     from strawpick.export.bundle import make_bundle
     from strawpick.runtime import zoo
 
@@ -122,7 +123,7 @@ def shipped_bundle(cfg: DemoConfig, out: Path) -> str:
         out / "shipped_bundle",
         zoo.shipped(zoo.DETECTOR),
         folder / "calibration.yaml",
-        zoo.shipped(zoo.DESCRIPTOR),
+        zoo.shipped(zoo.EMBEDDING_HEAD),
         _perception_config(cfg, folder),
     )
     return str(bundle.folder)

@@ -152,7 +152,7 @@ def test_exports_passed_parity(demo) -> None:
 
     shipped = load_bundle(result.summary["export"]["shipped_bundle"])
     assert shipped.detector_path.read_bytes() == zoo.shipped(zoo.DETECTOR).read_bytes()
-    assert shipped.descriptor_path.read_bytes() == zoo.shipped(zoo.DESCRIPTOR).read_bytes()
+    assert shipped.descriptor_path.read_bytes() == zoo.shipped(zoo.EMBEDDING_HEAD).read_bytes()
 
 
 def test_sim_reports_model_beside_oracle(demo) -> None:

@@ -8,8 +8,9 @@ import numpy as np
 from strawpick.cli import main
 from strawpick.runtime.descriptor import OnnxDescriptor
 from strawpick.runtime.detector import DetectorConfig, OnnxDetector
+from strawpick.runtime.embedding import OnnxEmbeddingHead, check_head_matches
 from strawpick.runtime.onnx_meta import read_meta
-from strawpick.runtime.zoo import DESCRIPTOR, DETECTOR, shipped
+from strawpick.runtime.zoo import DESCRIPTOR, DETECTOR, EMBEDDING_HEAD, shipped
 
 
 def test_shipped_detector_describes_itself():
@@ -43,6 +44,25 @@ def test_shipped_descriptor_gives_unit_features():
     assert np.allclose(np.linalg.norm(features, axis=1), 1.0, atol=1e-2)
 
 
+def test_shipped_head_belongs_to_the_shipped_detector_and_tells_berries_apart():
+    head_meta, detector_meta = read_meta(shipped(EMBEDDING_HEAD)), read_meta(shipped(DETECTOR))
+    check_head_matches(head_meta, detector_meta)
+    assert (head_meta.kind, head_meta.source_layer, head_meta.pool) == ("embedding_head", 16, 1)
+    # two red berries and a green one, then the same three shifted by a few pixels
+    image = np.full((480, 640, 3), 150, np.uint8)
+    yy, xx = np.mgrid[:480, :640]
+    centres = [(200, 240, (200, 20, 30)), (330, 200, (170, 30, 60)), (450, 260, (40, 160, 50))]
+    for cx, cy, colour in centres:
+        image[((xx - cx) / 22.0) ** 2 + ((yy - cy) / 28.0) ** 2 <= 1] = colour
+    boxes = np.array([[cx - 22, cy - 28, cx + 22, cy + 28] for cx, cy, _ in centres], float)
+    head = OnnxEmbeddingHead(shipped(EMBEDDING_HEAD), OnnxDetector(shipped(DETECTOR)))
+    a = head.features(image, boxes)
+    b = head.features(image, boxes + [[3, -2, 3, -2]])
+    assert a.shape == (3, 128) and np.allclose(np.linalg.norm(a, axis=1), 1.0, atol=1e-4)
+    # each berry is nearest to itself moved, not to another berry
+    assert (np.argmax(a @ b.T, axis=1) == [0, 1, 2]).all()
+
+
 def test_perceive_uses_the_shipped_models_by_default(tmp_path):
     assert (
         main(
@@ -54,4 +74,4 @@ def test_perceive_uses_the_shipped_models_by_default(tmp_path):
     assert len(lines) == 2
     snapshot = json.loads(lines[0])
     assert snapshot["berries"], "the shipped detector found no berry in a cluster scene"
-    assert "describe" in snapshot["latency_ms"]  # the shipped descriptor ran
+    assert "describe" in snapshot["latency_ms"]  # the shipped embedding head ran
