@@ -159,8 +159,11 @@ class PerceptionLoop:
         describe): the tracker then runs its motion-only cascade, which keeps identities far
         better than constant features would. Only the crops the tracker uses (tracked classes,
         confident enough) go through the descriptor."""
-        tracked = np.isin(detections.classes, self.config.tracker.classes)
-        tracked &= detections.scores >= self.config.tracker.min_confidence
+        tracked = detections.scores >= self.config.tracker.min_confidence
+        of_class = np.zeros(len(detections), bool)
+        for cls in self.config.tracker.classes:  # a class or two: cheaper than np.isin
+            of_class |= detections.classes == cls
+        tracked &= of_class
         if self.descriptor is None or not tracked.any():
             return None
         rows = self.descriptor.features(frame.color, detections.boxes_xyxy[tracked])

@@ -25,11 +25,12 @@ from collections.abc import Iterable, Sequence
 import numpy as np
 
 
-def normalize_rows(features: np.ndarray) -> np.ndarray:
-    """(N, D) -> (N, D) rows scaled to unit L2 norm (zero rows stay zero)."""
-    f = np.asarray(features, dtype=np.float64)
+def normalize_rows(features: np.ndarray, dtype: type[np.generic] = np.float64) -> np.ndarray:
+    """(N, D) -> (N, D) rows scaled to unit L2 norm (zero rows stay zero), computed in
+    ``dtype`` (the tracker's float32: the galleries' precision)."""
+    f = np.asarray(features, dtype=dtype)
     norm = np.linalg.norm(f, axis=1, keepdims=True)
-    return f / np.where(norm > 0, norm, 1.0)
+    return f / np.where(norm > 0, norm, 1.0).astype(dtype)
 
 
 class Gallery:

@@ -106,6 +106,7 @@ class Tracker:
         self.metric = NearestNeighborDistanceMetric(c.max_cosine_distance, c.nn_budget)
         self.tracks: list[Track] = []
         self._next_id = 1
+        self._predicted: tuple[np.ndarray, np.ndarray] | None = None
 
     def predict(self) -> None:
         """Propagate every track one frame; call once per frame before :meth:`update`."""
@@ -115,6 +116,8 @@ class Tracker:
             means, covs = self.kf.predict_batch(*_stacked_states(self.tracks))
         for track, mean, cov in zip(self.tracks, means, covs, strict=True):
             track.set_predicted(mean, cov)
+        # the same states, stacked, for this frame's gating (nothing changes them before it)
+        self._predicted = (means, covs)
 
     def update(
         self, detections: Detections, features: np.ndarray | None = None
@@ -129,13 +132,13 @@ class Tracker:
         feats: np.ndarray | None = None
         keep = self._valid_indices(detections)
         if features is not None:
-            features = np.asarray(features, dtype=np.float64)
+            features = np.asarray(features)
             if features.ndim != 2 or len(features) != len(detections):
                 raise ValueError(
                     f"Tracker.update: features {features.shape} must be (N, D) with "
                     f"N = {len(detections)} detections"
                 )
-            feats = normalize_rows(features[keep]).astype(np.float32)
+            feats = normalize_rows(features[keep], np.float32)
         boxes = detections.boxes_xyxy[keep].astype(np.float64)
         xyah = xyxy_to_xyah(boxes)
         with limit_blas_threads(self.config.blas_threads):
@@ -167,6 +170,16 @@ class Tracker:
 
     # --- internals ------------------------------------------------------------------------
 
+    def _current_states(self) -> tuple[np.ndarray, np.ndarray]:
+        """(T, 8) means and (T, 8, 8) covariances of the tracks now: the arrays :meth:`predict`
+        stacked while every track still holds its row of them (no track corrected, added or
+        removed since; the filter never changes a state in place), else stacked anew."""
+        if self._predicted is not None:
+            means, covs = self._predicted
+            if len(means) == len(self.tracks) and all(t.mean.base is means for t in self.tracks):
+                return means, covs
+        return _stacked_states(self.tracks)
+
     def _valid_indices(self, detections: Detections) -> np.ndarray:
         """Indices of the detections the tracker uses: tracked class, confident, valid box."""
         b = detections.boxes_xyxy
@@ -192,18 +205,19 @@ class Tracker:
             return
         kept_scores, kept_index = scores[keep].tolist(), keep.tolist()
         reupdate = self.config.reupdate_after_gap
-        batch: list[tuple[Track, int]] = []
+        all_means, all_covs = self._current_states()  # before any track below changes
+        batch: list[tuple[int, Track, int]] = []
         for k, d in matches:
             track = self.tracks[k]
             if reupdate and track.time_since_update > 1:
                 feature = None if feats is None else feats[d]
                 track.update(self.kf, xyah[d], feature, kept_scores[d], kept_index[d], True)
             else:
-                batch.append((track, d))
+                batch.append((k, track, d))
         if not batch:
             return
-        tracks, ds = (list(v) for v in zip(*batch, strict=True))
-        means, covs = self.kf.update_batch(*_stacked_states(tracks), xyah[ds])
+        ks, tracks, ds = (list(v) for v in zip(*batch, strict=True))
+        means, covs = self.kf.update_batch(all_means[ks], all_covs[ks], xyah[ds])
         for track, d, mean, cov in zip(tracks, ds, means, covs, strict=True):
             feature = None if feats is None else feats[d]
             track.set_updated(mean, cov, xyah[d], feature, kept_scores[d], kept_index[d])
@@ -220,7 +234,7 @@ class Tracker:
         if not n_tracks or not len(xyah):
             empty = np.zeros((n_tracks, len(xyah)))
             return empty, empty
-        gating = self.kf.gating_distance_batch(*_stacked_states(self.tracks), xyah)
+        gating = self.kf.gating_distance_batch(*self._current_states(), xyah)
         if feats is None:
             return gating, gating / c.gating_threshold
         targets = [t.track_id for t in self.tracks]
