@@ -4,9 +4,9 @@ Two things are torch-side work here, done once on the training machine:
 
 * :func:`find_layer_tensor` names the detector graph's tensor that holds a cfg layer's output.
   The exporter names intermediate tensors itself (``cat_3`` ...), so the name is found by
-  value: every float tensor of the ONNX graph is exposed, ONNX Runtime and the torch model run
-  on the same input, and the one tensor of the layer's shape that equals the layer's output
-  (within the file's precision) is it. Its name goes into the head's metadata.
+  value: every float tensor of the layer's shape is exposed, ONNX Runtime and the torch model
+  run on the same input, and the one that equals the layer's output (within the file's
+  precision) is it. Its name goes into the head's metadata.
 * :func:`export_embedding_head` writes the head: inputs ``feature_map`` (1, C, H, W) float32
   and ``boxes`` (N, 4) xyxy network-input pixels (N dynamic), output ``features`` (N, D); and
   verifies ONNX Runtime against torch on real inputs, failing the export when they disagree.

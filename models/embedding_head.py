@@ -3,12 +3,11 @@
 For each box (network-input pixels) of one image, ``pool`` x ``pool`` cells of the source
 feature map (C channels, ``stride`` input pixels per cell) are averaged with RoIAlign
 (half-pixel centres, ``sampling`` x ``sampling`` bilinear samples per cell; ONNX ``RoiAlign``
-computes the same),
-flattened to ``C pool^2`` values, projected linearly to ``feature_dim`` and L2 normalised.
-The runtime side, and why, is :mod:`strawpick.runtime.embedding`.
+computes the same), flattened to ``C pool^2`` values, projected linearly to ``feature_dim``
+and L2 normalised. The runtime side, and why, is :mod:`strawpick.runtime.embedding`.
 
-The projection's bias absorbs the mean of the detector's (non-negative, leaky-ReLU) features:
-without it every berry's raw pooled vector points the same way, at cosine distances near 0.
+The projection's bias absorbs the mean of the detector's features (leaky-ReLU outputs, mostly
+positive): without it every berry's raw pooled vector points much the same way.
 """
 
 from __future__ import annotations
