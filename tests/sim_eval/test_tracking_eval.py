@@ -116,32 +116,9 @@ COLOURS = np.array([[220, 30, 30], [30, 200, 40], [40, 60, 220], [230, 200, 30],
 
 
 @pytest.fixture(scope="module")
-def rendered(tmp_path_factory):
+def rendered(tmp_path_factory, ellipse_sequence):
     """A swing sequence with frames: each berry a filled ellipse in its own colour."""
-    from strawpick.datasets.mot import MotWriter
-
-    root = tmp_path_factory.mktemp("rendered")
-    cfg = SwingConfig(n_berries=5, n_frames=60, unripe_fraction=0.0, occlusion_rate=0.0)
-    frames = generate_swing_sequence(cfg, np.random.default_rng(7))
-    import cv2
-
-    with MotWriter(root, "vid", 22, cfg.width, cfg.height) as w:
-        for f in frames:
-            image = np.full((cfg.height, cfg.width, 3), 90, np.uint8)
-            for i in np.argsort(f.gt_visibility):  # the most hidden first: drawn behind
-                x1, y1, x2, y2 = f.gt_boxes_xyxy[i]
-                centre = (int((x1 + x2) / 2), int((y1 + y2) / 2))
-                axes = (int((x2 - x1) / 2), int((y2 - y1) / 2))
-                cv2.ellipse(image, centre, axes, 0, 0, 360, COLOURS[i].tolist(), -1)
-            w.add_frame(
-                image,
-                gt_ids=f.gt_ids,
-                gt_boxes_xyxy=f.gt_boxes_xyxy,
-                gt_classes=f.gt_classes,
-                gt_visibility=f.gt_visibility,
-                detections=f.detections,
-            )
-    return root / "vid", frames
+    return ellipse_sequence(tmp_path_factory.mktemp("rendered"), "vid", 7, 60, COLOURS)
 
 
 def dominant_colour(crop):

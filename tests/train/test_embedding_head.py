@@ -3,51 +3,27 @@ tell berries apart and comes out as an ONNX file tied to its detector."""
 
 import json
 
-import cv2
 import numpy as np
 import pytest
 
 from strawpick import cli
-from strawpick.datasets.mot import MotWriter
 from strawpick.export.onnx_export import DetectorExportConfig, export_detector
 from strawpick.models.darknet import Darknet
 from strawpick.models.weights import load_darknet_weights
 from strawpick.runtime.detector import OnnxDetector
 from strawpick.runtime.embedding import OnnxEmbeddingHead
 from strawpick.runtime.onnx_meta import read_meta
-from strawpick.sim_eval.swing import SwingConfig, generate_swing_sequence
 
 from .conftest import FIXTURES, MICRO_CFG
 
-#: each berry index has its own colour in every sequence
-COLOURS = np.array([[220, 30, 30], [30, 200, 40], [40, 60, 220], [230, 200, 30], [200, 40, 200]])
-
-
-def render(root, name, seed):
-    cfg = SwingConfig(n_berries=5, n_frames=45, unripe_fraction=0.0, occlusion_rate=0.0)
-    frames = generate_swing_sequence(cfg, np.random.default_rng(seed))
-    with MotWriter(root, name, 15, cfg.width, cfg.height) as w:
-        for f in frames:
-            image = np.full((cfg.height, cfg.width, 3), 90, np.uint8)
-            for i in np.argsort(f.gt_visibility):
-                x1, y1, x2, y2 = f.gt_boxes_xyxy[i]
-                centre = (int((x1 + x2) / 2), int((y1 + y2) / 2))
-                axes = (int((x2 - x1) / 2), int((y2 - y1) / 2))
-                cv2.ellipse(image, centre, axes, 0, 0, 360, COLOURS[i].tolist(), -1)
-            w.add_frame(
-                image,
-                gt_ids=f.gt_ids,
-                gt_boxes_xyxy=f.gt_boxes_xyxy,
-                gt_classes=f.gt_classes,
-                gt_visibility=f.gt_visibility,
-            )
-
 
 @pytest.fixture(scope="module")
-def data(tmp_path_factory):
+def data(tmp_path_factory, ellipse_sequence):
+    """One training and one validation sequence, each berry in its own colour (the same
+    colour per berry index in both), and the micro detector's export."""
     root = tmp_path_factory.mktemp("head")
-    render(root / "train", "train-a", 1)
-    render(root / "val", "val-a", 2)
+    ellipse_sequence(root / "train", "train-a", 1, 45, frame_rate=15)
+    ellipse_sequence(root / "val", "val-a", 2, 45, frame_rate=15)
     model = Darknet.from_file(str(MICRO_CFG))
     load_darknet_weights(model, FIXTURES / "micro-yolov4.weights")
     export_detector(
@@ -56,30 +32,19 @@ def data(tmp_path_factory):
     return root
 
 
+def train_cli(data, sequences, out, *more):
+    """``strawpick train embedding-head`` on the micro detector's layer 7."""
+    return cli.main(
+        ["train", "embedding-head", "--detector", str(data / "det.onnx")]
+        + ["--cfg", str(MICRO_CFG), "--weights", str(FIXTURES / "micro-yolov4.weights")]
+        + ["--sequences", str(sequences), "--val-sequences", str(data / "val")]
+        + ["--layer", "7", "--out", str(out), *more]
+    )
+
+
 def test_train_embedding_head_cli(data, capsys):
     out = data / "run"
-    code = cli.main(
-        [
-            "train",
-            "embedding-head",
-            "--detector",
-            str(data / "det.onnx"),
-            "--cfg",
-            str(MICRO_CFG),
-            "--weights",
-            str(FIXTURES / "micro-yolov4.weights"),
-            "--sequences",
-            str(data / "train"),
-            "--val-sequences",
-            str(data / "val"),
-            "--layer",
-            "7",
-            "--epochs",
-            "15",
-            "--out",
-            str(out),
-        ]
-    )
+    code = train_cli(data, data / "train", out, "--epochs", "15")
     printed = capsys.readouterr().out
     assert code == 0, printed
     assert "ONNX Runtime vs torch max abs diff" in printed
@@ -98,25 +63,6 @@ def test_train_embedding_head_cli(data, capsys):
 
 
 def test_train_embedding_head_reports_missing_sequences(data, tmp_path, capsys):
-    code = cli.main(
-        [
-            "train",
-            "embedding-head",
-            "--detector",
-            str(data / "det.onnx"),
-            "--cfg",
-            str(MICRO_CFG),
-            "--weights",
-            str(FIXTURES / "micro-yolov4.weights"),
-            "--sequences",
-            str(tmp_path),
-            "--val-sequences",
-            str(data / "val"),
-            "--layer",
-            "7",
-            "--out",
-            str(tmp_path / "run"),
-        ]
-    )
+    code = train_cli(data, tmp_path, tmp_path / "run")
     assert code == 2
     assert "no MOTChallenge sequence" in capsys.readouterr().err
