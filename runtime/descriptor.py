@@ -12,8 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from strawpick.runtime.detector import make_session
-from strawpick.runtime.onnx_meta import MetadataError, ModelMeta, read_meta
+from strawpick.runtime.detector import open_model
 from strawpick.runtime.tracking.crops import crop_boxes, crops_to_input
 
 
@@ -28,10 +27,9 @@ class OnnxDescriptor:
         providers: str = "auto",
     ) -> None:
         self.path = Path(path)
-        self.session = make_session(path, intra_op_threads, graph_optimization, providers)
-        self.meta: ModelMeta = read_meta(self.session)
-        if self.meta.kind != "descriptor":
-            raise MetadataError(f"{path}: a {self.meta.kind} model, not a descriptor")
+        self.session, self.meta = open_model(
+            path, "descriptor", "a descriptor", intra_op_threads, graph_optimization, providers
+        )
         self.input_name = self.session.get_inputs()[0].name
         self.calls = 0
 

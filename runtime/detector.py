@@ -117,6 +117,18 @@ def make_session(
     return ort.InferenceSession(model, options, providers=chosen)
 
 
+def open_model(
+    path: str | Path, kind: str, what: str, threads: int, graph: str, providers: str
+) -> tuple[ort.InferenceSession, ModelMeta]:
+    """A session on ``path`` (:func:`make_session`) and its metadata, refused with
+    MetadataError unless the metadata's kind is ``kind`` (``what`` names it in the message)."""
+    session = make_session(path, threads, graph, providers)
+    meta = read_meta(session)
+    if meta.kind != kind:
+        raise MetadataError(f"{path}: a {meta.kind} model, not {what}")
+    return session, meta
+
+
 def fast_preprocess(image_rgb: np.ndarray, info: LetterboxInfo) -> np.ndarray:
     """(H, W, 3) uint8 RGB -> (3, net_h, net_w) float32 in [0, 1], darknet's aligned-corner
     bilinear resize (and letterbox) through one cv2.warpAffine."""

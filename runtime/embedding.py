@@ -34,7 +34,7 @@ import numpy as np
 
 from strawpick.preprocess import boxes_image_to_network
 from strawpick.runtime.descriptor import OnnxDescriptor
-from strawpick.runtime.detector import DetectedFrame, OnnxDetector, make_session
+from strawpick.runtime.detector import DetectedFrame, OnnxDetector, open_model
 from strawpick.runtime.onnx_meta import MetadataError, ModelMeta, read_meta
 
 
@@ -75,10 +75,14 @@ class OnnxEmbeddingHead:
         providers: str = "auto",
     ) -> None:
         self.path = Path(path)
-        self.session = make_session(path, intra_op_threads, graph_optimization, providers)
-        self.meta: ModelMeta = read_meta(self.session)
-        if self.meta.kind != "embedding_head":
-            raise MetadataError(f"{path}: a {self.meta.kind} model, not an embedding head")
+        self.session, self.meta = open_model(
+            path,
+            "embedding_head",
+            "an embedding head",
+            intra_op_threads,
+            graph_optimization,
+            providers,
+        )
         check_head_matches(self.meta, detector.meta, str(path))
         self.detector = detector
         detector.add_outputs([self.meta.source_tensor])
