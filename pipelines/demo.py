@@ -34,6 +34,7 @@ import numpy as np
 from strawpick.cli import Command
 from strawpick.config import ConfigError, check_range, save_yaml, spec, to_mapping
 from strawpick.constants import DETECTION_CONFIDENCE
+from strawpick.options import add_options, values_of
 from strawpick.pipelines.demo_export import shipped_bundle, stage_export
 
 METHODS_DEFAULT = ("direct", "look_once", "hybrid", "hybrid_plus")  # all four
@@ -47,15 +48,17 @@ class DemoConfig:
     count is scaled by ``budget`` and rounded, with a floor of one (see :meth:`plan`).
     """
 
-    out: Path = Path("runs/demo")
+    out: Path = spec(Path("runs/demo"), help="a new (or empty) folder")
     budget: float = spec(1.0, lo=0.001, hi=10_000.0, help="scales images, steps, episodes")
-    seed: int = 0
+    seed: int = spec(0, help="data, training and evaluation seed")
     images_base: int = spec(160, lo=1, help="synthetic detection images")
     sequences_base: int = spec(2, lo=0, help="MOT sequences (more re-ID crops over time)")
     sequence_frames: int = spec(30, lo=2, hi=100_000)
     valid_fraction: float = spec(0.2, lo=0.0, hi=0.9, help="scenes held out for AP@0.5")
     cfg: str = "yolov4-tiny-strawberry"
-    net_size: int = spec(256, lo=64, hi=1024, unit="px", help="training and export input")
+    net_size: int = spec(
+        256, lo=64, hi=1024, unit="px", help="detector input (training, export), multiple of 32"
+    )
     batch: int = spec(8, lo=1, hi=1024, help="images per optimiser step")
     detector_steps_base: int = spec(60, lo=1, help="optimiser steps (darknet iterations)")
     learning_rate: float | None = spec(
@@ -75,7 +78,7 @@ class DemoConfig:
     kappa_init: float = spec(10.0, lo=1e-3, hi=100.0, help="cosine softmax start (the zoo's)")
     identities_per_batch: int = spec(8, lo=1, hi=4096, help="P of the P x K batches")
     crops_per_identity: int = spec(4, lo=1, hi=1024, help="K of the P x K batches")
-    suite: str = "smoke"
+    suite: str = spec("smoke", help="simulation suite name or YAML")
     methods: tuple[str, ...] = METHODS_DEFAULT
     episodes_base: int = spec(6, lo=1, help="episodes per method and perception")
     workers: int = spec(1, lo=1, hi=256, help="simulation worker processes")
@@ -83,14 +86,14 @@ class DemoConfig:
     conf_threshold: float = spec(
         DETECTION_CONFIDENCE, lo=0.0, hi=1.0, help="runtime detector confidence"
     )
-    dataset: Path | None = None
-    detector_weights: Path | None = None
-    detector_onnx: Path | None = None
-    descriptor_weights: Path | None = None
-    descriptor_onnx: Path | None = None
+    dataset: Path | None = spec(None, help="a `strawpick data synth` folder: no synthesis")
+    detector_weights: Path | None = spec(None, help=".pt or darknet .weights: no training")
+    detector_onnx: Path | None = spec(None, help="an exported detector: no training/export")
+    descriptor_weights: Path | None = spec(None, help="descriptor .pt: no training")
+    descriptor_onnx: Path | None = spec(None, help="an exported descriptor")
     shipped: bool = spec(True, help="also evaluate the shipped models (models/zoo)")
-    figures: bool = True
-    progress: bool = True
+    figures: bool = spec(True, help="simulation PNG figures")
+    progress: bool = spec(True, help="progress bars")
 
     def __post_init__(self) -> None:
         check_range(self)
@@ -478,68 +481,49 @@ def _run_stages(cfg: DemoConfig, out: Path, log: Log) -> DemoResult:
     return DemoResult(out, report, summary)
 
 
+#: DemoConfig fields given on the command line; a flag not given keeps the --config YAML's value
+FLAGS = (
+    "budget",
+    "seed",
+    "suite",
+    "net_size",
+    "workers",
+    "threads",
+    "conf_threshold",
+    "dataset",
+    "detector_weights",
+    "detector_onnx",
+    "descriptor_weights",
+    "descriptor_onnx",
+    "from_shipped",
+    "shipped",
+    "figures",
+    "progress",
+)
+#: options named differently from their DemoConfig field
+RENAMED = {"conf_threshold": "--conf", "from_shipped": "--from-scratch", "progress": "--quiet"}
+
+
 def _configure(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--out", type=Path, default=Path("runs/demo"), help="a new (or empty) folder")
-    p.add_argument("--budget", type=float, help="scales images, steps, epochs, episodes (1)")
-    p.add_argument("--seed", type=int, help="data, training and evaluation seed (0)")
-    p.add_argument("--suite", help="simulation suite name or YAML (smoke)")
-    p.add_argument("--methods", help="comma-separated picking methods (default: all four)")
-    p.add_argument("--net-size", type=int, help="detector input, multiple of 32 (256)")
-    p.add_argument("--workers", type=int, help="simulation worker processes (1)")
-    p.add_argument("--threads", type=int, help="torch CPU threads (2)")
+    add_options(p, DemoConfig, ("out",))  # always given: the flag's value over the YAML's
+    add_options(p, DemoConfig, FLAGS, flags=RENAMED, given_only=True)
     p.add_argument(
-        "--conf",
-        type=float,
-        dest="conf_threshold",
-        help=f"runtime confidence ({DETECTION_CONFIDENCE})",
-    )
-    p.add_argument("--dataset", type=Path, help="a `strawpick data synth` folder: no synthesis")
-    p.add_argument("--detector-weights", type=Path, help=".pt or darknet .weights: no training")
-    p.add_argument("--detector-onnx", type=Path, help="an exported detector: no training/export")
-    p.add_argument("--descriptor-weights", type=Path, help="descriptor .pt: no training")
-    p.add_argument("--descriptor-onnx", type=Path, help="an exported descriptor")
-    p.add_argument(
-        "--from-scratch",
-        action="store_true",
-        help="train the detector from random weights, not from the shipped ones",
+        "--methods",
+        help="comma-separated picking methods (default: " + ",".join(METHODS_DEFAULT) + ")",
     )
     p.add_argument("--config", type=Path, help="YAML of DemoConfig fields (flags override)")
-    p.add_argument(
-        "--no-shipped", action="store_true", help="no evaluation of the shipped models (models/zoo)"
-    )
-    p.add_argument("--no-figures", action="store_true", help="no simulation PNG figures")
-    p.add_argument("--quiet", action="store_true", help="no progress bars")
 
 
 def demo_config(args: argparse.Namespace) -> DemoConfig:
     """The DemoConfig of the command line (a --config YAML below the flags)."""
-    from strawpick.config import from_mapping, load_yaml
+    from strawpick.config import from_mapping, load_yaml, overlay
 
     base = to_mapping(load_yaml(DemoConfig, args.config)) if args.config else {}
-    keys: tuple[str, ...] = (
-        "out",
-        "budget",
-        "seed",
-        "suite",
-        "net_size",
-        "workers",
-        "threads",
-        "conf_threshold",
-    )
-    keys += ("dataset", "detector_weights", "detector_onnx", "descriptor_weights")
-    values = {k: getattr(args, k) for k in (*keys, "descriptor_onnx")}
+    values = values_of(args, ("out", *FLAGS))
     if args.methods:
         values["methods"] = [m.strip() for m in args.methods.split(",") if m.strip()]
-    if args.no_figures:
-        values["figures"] = False
-    if args.no_shipped:
-        values["shipped"] = False
-    if args.from_scratch:
-        values["from_shipped"] = False
-    if args.quiet:
-        values["progress"] = False
-    values = {k: str(v) if isinstance(v, Path) else v for k, v in values.items() if v is not None}
-    return from_mapping(DemoConfig, {**base, **values}, str(args.config or "command line"))
+    values = {k: str(v) if isinstance(v, Path) else v for k, v in values.items()}
+    return from_mapping(DemoConfig, overlay(base, values), str(args.config or "command line"))
 
 
 def _run(args: argparse.Namespace) -> int:

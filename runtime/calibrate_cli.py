@@ -27,6 +27,7 @@ import yaml
 from strawpick.cli import Command
 from strawpick.config import ConfigError
 from strawpick.errors import InvalidInputError
+from strawpick.options import add_options, values_of
 from strawpick.runtime.charuco import BoardConfig, board_image, write_png_with_dpi
 from strawpick.runtime.control.kinematics import ScaraConfig
 from strawpick.runtime.handeye import (
@@ -43,6 +44,9 @@ from strawpick.runtime.picking_config import load_picking_config
 from strawpick.runtime.safety import guarded_robot
 
 REFERENCE_FILE = "reference.yaml"  # the Robot's own camera_to_arm at record time
+#: the BoardConfig fields given one option each (``--squares X Y`` sets the other two)
+BOARD_OPTIONS = ("square_length", "marker_length", "dictionary")
+BOARD_FLAGS = {"square_length": "--square", "marker_length": "--marker"}
 
 
 def _board_args(parser: argparse.ArgumentParser) -> None:
@@ -55,25 +59,12 @@ def _board_args(parser: argparse.ArgumentParser) -> None:
         metavar=("X", "Y"),
         help="squares across and down (default %(default)s)",
     )
-    parser.add_argument(
-        "--square",
-        type=float,
-        default=d.square_length,
-        help="square side, metres (default %(default)s)",
-    )
-    parser.add_argument(
-        "--marker",
-        type=float,
-        default=d.marker_length,
-        help="ArUco marker side, metres (default %(default)s)",
-    )
-    parser.add_argument(
-        "--dictionary", default=d.dictionary, help="ArUco dictionary (default %(default)s)"
-    )
+    add_options(parser, BoardConfig, BOARD_OPTIONS, flags=BOARD_FLAGS)
 
 
 def _board(args: argparse.Namespace) -> BoardConfig:
-    return BoardConfig(args.squares[0], args.squares[1], args.square, args.marker, args.dictionary)
+    squares_x, squares_y = args.squares
+    return BoardConfig(squares_x, squares_y, **values_of(args, BOARD_OPTIONS))
 
 
 def _record_args(parser: argparse.ArgumentParser) -> None:

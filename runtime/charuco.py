@@ -52,9 +52,9 @@ class BoardConfig:
 
     squares_x: int = spec(5, lo=3, hi=20)
     squares_y: int = spec(4, lo=3, hi=20)
-    square_length: float = spec(0.020, unit="m", lo=0.004, hi=0.2)
-    marker_length: float = spec(0.015, unit="m", lo=0.003, hi=0.2)
-    dictionary: str = "4x4_50"
+    square_length: float = spec(0.020, unit="m", lo=0.004, hi=0.2, help="square side")
+    marker_length: float = spec(0.015, unit="m", lo=0.003, hi=0.2, help="ArUco marker side")
+    dictionary: str = spec("4x4_50", help="ArUco dictionary")
 
     def __post_init__(self) -> None:
         check_range(self)

@@ -7,34 +7,33 @@ import argparse
 from pathlib import Path
 
 from strawpick.cli import Command
+from strawpick.options import add_options, values_of
+
+#: the TrackingEvalConfig fields the command exposes (a flag not given: the field's default)
+OPTIONS = (
+    "detections",
+    "descriptor",
+    "detector",
+    "out",
+    "classes",
+    "min_visibility",
+    "seed",
+    "plots",
+)
 
 
 def _configure(p: argparse.ArgumentParser) -> None:
+    from strawpick.sim_eval.tracking_eval import TrackingEvalConfig
+
     p.add_argument("--sequences", type=Path, required=True, help="MOTChallenge sequence(s)")
-    p.add_argument(
-        "--detections",
-        choices=("gt-noisy", "det"),
-        help="tracker input: jittered ground truth with misses (default) or det/det.txt",
-    )
-    p.add_argument(
-        "--descriptor",
-        type=Path,
-        help="appearance model ONNX: a crop descriptor or an embedding head (default: none)",
-    )
-    p.add_argument(
-        "--detector", type=Path, help="the detector ONNX an embedding head reads its map from"
-    )
-    p.add_argument("--out", type=Path, help="output folder (default runs/eval_tracker)")
+    add_options(p, TrackingEvalConfig, OPTIONS[:4], given_only=True)
     p.add_argument("--tracker", type=Path, help="YAML with TrackerConfig fields")
     p.add_argument(
         "--deep-sort-defaults",
         action="store_true",
         help="deep_sort's motion noise and output convention",
     )
-    p.add_argument("--classes", type=int, nargs="+", help="MOT class numbers scored (1)")
-    p.add_argument("--min-visibility", type=float, help="ground truth below is not scored")
-    p.add_argument("--seed", type=int, help="noise of gt-noisy detections")
-    p.add_argument("--no-plots", action="store_true")
+    add_options(p, TrackingEvalConfig, OPTIONS[4:], given_only=True)
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -52,17 +51,7 @@ def _run(args: argparse.Namespace) -> int:
         explicit = yaml.safe_load(args.tracker.read_text()) or {}
         overrides = {k: v for k, v in overrides.items() if k in explicit}
     tracker = from_mapping(TrackerConfig, {**to_mapping(base), **overrides}, "tracker")
-    values = {
-        "sequences": args.sequences,
-        "out": args.out,
-        "detections": args.detections,
-        "descriptor": args.descriptor,
-        "detector": args.detector,
-        "classes": args.classes,
-        "min_visibility": args.min_visibility,
-        "seed": args.seed,
-        "plots": False if args.no_plots else None,
-    }
+    values = {"sequences": args.sequences, **values_of(args, OPTIONS)}
     cfg = from_mapping(
         TrackingEvalConfig,
         overlay({}, values),

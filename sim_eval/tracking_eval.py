@@ -16,7 +16,7 @@ import json
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import motmetrics as mm
 import numpy as np
@@ -134,6 +134,10 @@ def run_tracker(
 # --- MOTChallenge sequences -----------------------------------------------------------------
 
 
+#: where the tracker's detections come from (see :class:`TrackingEvalConfig`)
+DetectionSource = Literal["gt-noisy", "det"]
+
+
 @dataclass(frozen=True)
 class TrackingEvalConfig:
     """``strawpick eval tracker``: which detections feed the tracker and what counts as truth.
@@ -149,19 +153,26 @@ class TrackingEvalConfig:
     """
 
     sequences: Path
-    out: Path = Path("runs/eval_tracker")
-    detections: str = "gt-noisy"
+    out: Path = spec(Path("runs/eval_tracker"), help="output folder")
+    detections: DetectionSource = spec(
+        "gt-noisy",
+        help="tracker input: jittered ground truth with misses (gt-noisy) or det/det.txt",
+    )
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
-    descriptor: Path | None = None
-    detector: Path | None = None
-    classes: tuple[int, ...] = spec((1,), lo=0)
-    min_visibility: float = spec(0.0, lo=0.0, hi=1.0)
+    descriptor: Path | None = spec(
+        None, help="appearance model ONNX: a crop descriptor or an embedding head (None: none)"
+    )
+    detector: Path | None = spec(
+        None, help="the detector ONNX an embedding head reads its map from"
+    )
+    classes: tuple[int, ...] = spec((1,), lo=0, help="MOT class numbers scored")
+    min_visibility: float = spec(0.0, lo=0.0, hi=1.0, help="ground truth below is not scored")
     iou_threshold: float = spec(0.5, lo=0.01, hi=1.0)
     box_noise: float = spec(0.03, lo=0.0, hi=1.0)
     p_miss: float = spec(0.05, lo=0.0, hi=1.0)
     det_class: int = spec(0, lo=0, help="strawpick class index given to det.txt boxes")
-    seed: int = 0
-    plots: bool = True
+    seed: int = spec(0, help="noise of gt-noisy detections")
+    plots: bool = spec(True, help="PNG plots")
 
     def __post_init__(self) -> None:
         check_range(self)

@@ -14,7 +14,27 @@ import sys
 from pathlib import Path
 
 from strawpick.cli import Command
-from strawpick.constants import DETECTION_CONFIDENCE, EVAL_CONFIDENCE
+from strawpick.options import add_options, values_of
+from strawpick.train.detector.config import EvalConfig, TrainConfig
+
+#: the TrainConfig fields ``train detector`` exposes; not given, the --config YAML's value holds
+TRAIN_FLAGS = (
+    "mix_data",
+    "mix_images",
+    "weights",
+    "cutoff",
+    "freeze",
+    "max_batches",
+    "epochs",
+    "resume",
+    "workers",
+    "eval_every",
+    "seed",
+)
+#: the TrainConfig fields whose flag always counts (its default over the YAML's value)
+TRAIN_GIVEN = ("device", "out")
+#: the EvalConfig fields ``eval detector`` exposes
+EVAL_OPTIONS = ("split", "out", "device", "conf_thresh", "confusion_conf", "width", "height")
 
 
 def _train_configure(p: argparse.ArgumentParser) -> None:
@@ -28,60 +48,25 @@ def _train_configure(p: argparse.ArgumentParser) -> None:
         metavar="SRC=NAME[,...]",
         help="keep and rename the dataset's classes, e.g. 0=ripe (see strawpick data check)",
     )
-    p.add_argument(
-        "--mix-data",
-        type=Path,
-        help="a second dataset (e.g. strawpick data synth output) whose train images join "
-        "training, so classes your data lacks (unripe) are not forgotten; validation stays "
-        "on --data",
-    )
-    p.add_argument("--mix-images", type=int, help="how many --mix-data images (default: all)")
-    p.add_argument(
-        "--weights",
-        type=Path,
-        help="start: darknet .weights (partial ok), .pt, or a shipped model's file name "
-        "(yolov4-tiny-strawberry.weights)",
-    )
-    p.add_argument(
-        "--cutoff", type=int, help="load only the first N layers of --weights (of any longer file)"
-    )
-    p.add_argument("--freeze", action="store_true", help="freeze the layers loaded from --weights")
+    add_options(p, TrainConfig, TRAIN_FLAGS[:5], given_only=True)
     length = p.add_mutually_exclusive_group()
-    length.add_argument("--max-batches", type=int, help="optimiser steps (default: the cfg's)")
-    length.add_argument("--epochs", type=int, help="passes over the training images")
-    p.add_argument("--device", default="cpu", help="cpu, cuda or cuda:N")
-    p.add_argument("--out", type=Path, default=Path("runs/detector"), help="run folder")
-    p.add_argument("--resume", action="store_true", help="continue the run in --out exactly")
+    add_options(length, TrainConfig, TRAIN_FLAGS[5:7], given_only=True)
+    add_options(p, TrainConfig, TRAIN_GIVEN)  # always given: over the --config YAML's
+    add_options(p, TrainConfig, TRAIN_FLAGS[7:], given_only=True)
     p.add_argument("--config", type=Path, help="YAML with more TrainConfig fields")
-    p.add_argument("--workers", type=int, help="data loader workers (default 2)")
-    p.add_argument("--eval-every", type=int, help="steps between evaluations (default 1000)")
-    p.add_argument("--seed", type=int, help="data order, augmentation and initial weights")
 
 
 def _train_run(args: argparse.Namespace) -> int:
     from strawpick.config import from_mapping, load_mapping
     from strawpick.models.zoo import resolve_cfg
-    from strawpick.train.detector.config import TrainConfig
     from strawpick.train.detector.trainer import train_detector
 
     base = load_mapping(args.config) if args.config else {}
     cli = {
         "cfg": str(resolve_cfg(args.cfg)),
         "data": args.data,
-        "weights": args.weights,
-        "cutoff": args.cutoff,
-        "freeze": args.freeze or None,
-        "max_batches": args.max_batches,
-        "epochs": args.epochs,
-        "device": args.device,
-        "out": args.out,
-        "resume": args.resume or None,
-        "workers": args.workers,
-        "eval_every": args.eval_every,
-        "seed": args.seed,
         "class_map": tuple(args.class_map) if args.class_map else None,
-        "mix_data": args.mix_data,
-        "mix_images": args.mix_images,
+        **values_of(args, (*TRAIN_FLAGS, *TRAIN_GIVEN)),
     }
     values = {
         **base,
@@ -98,31 +83,18 @@ def _eval_configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--cfg", required=True, help="darknet cfg: a file or a bundled name")
     p.add_argument("--weights", type=Path, required=True, help=".pt checkpoint or .weights")
     p.add_argument("--data", type=Path, required=True)
-    p.add_argument("--split", default="valid", help="split to evaluate (all images without one)")
-    p.add_argument("--out", type=Path, default=Path("runs/eval"))
-    p.add_argument("--device", default="cpu")
-    p.add_argument("--conf-thresh", type=float, default=EVAL_CONFIDENCE)
-    p.add_argument("--confusion-conf", type=float, default=DETECTION_CONFIDENCE)
-    p.add_argument("--width", type=int, help="network input width (default: the cfg's)")
-    p.add_argument("--height", type=int, help="network input height (default: the cfg's)")
+    add_options(p, EvalConfig, EVAL_OPTIONS)
 
 
 def _eval_run(args: argparse.Namespace) -> int:
     from strawpick.models.zoo import resolve_cfg
-    from strawpick.train.detector.config import EvalConfig
     from strawpick.train.detector.evaluate import eval_detector, usefulness_warnings
 
     config = EvalConfig(
         cfg=resolve_cfg(args.cfg),
         weights=args.weights,
         data=args.data,
-        out=args.out,
-        split=args.split,
-        device=args.device,
-        conf_thresh=args.conf_thresh,
-        confusion_conf=args.confusion_conf,
-        width=args.width,
-        height=args.height,
+        **values_of(args, EVAL_OPTIONS),
     )
     result, paths = eval_detector(config)
     for name, ap in zip(result.class_names, result.ap50, strict=True):

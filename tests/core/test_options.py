@@ -92,3 +92,94 @@ def test_plan_method_comes_from_picking_config():
     text = " ".join(parser.format_help().split())
     assert f"picking policy (default: {PickingConfig().method})" in text
     assert "{" + ",".join(METHODS) + "}" in text
+
+
+def _option_defaults_follow(parser: argparse.ArgumentParser, cls: type, names) -> None:
+    """Each option's help shows its field's default, and its parsed default is the field's
+    (or None: not given, the field's default applies)."""
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    actions = {a.dest: a for a in parser._actions}
+    for name in names:
+        default, action = fields[name].default, actions[name]
+        assert action.default in (None, default), name
+        if default is not None and not isinstance(default, bool):
+            shown = " ".join(map(str, default)) if isinstance(default, tuple) else default
+            assert action.help is not None and f"(default: {shown})" in action.help, name
+        if fields[name].metadata.get("help"):
+            assert fields[name].metadata["help"].replace("%", "%%") in (action.help or ""), name
+
+
+def test_demo_options_come_from_demo_config(tmp_path: Path):
+    from strawpick.pipelines.demo import FLAGS, DemoConfig, demo_config
+
+    parser = _command_parser(("demo",))
+    _option_defaults_follow(parser, DemoConfig, ("out", *FLAGS))
+    assert demo_config(parser.parse_args([])) == DemoConfig()
+    argv = ["--conf", "0.5", "--from-scratch", "--quiet", "--no-shipped", "--seed", "4"]
+    want = DemoConfig(conf_threshold=0.5, from_shipped=False, progress=False, shipped=False, seed=4)
+    assert demo_config(parser.parse_args(argv)) == want
+    # a flag not given keeps the --config file's value; one given wins over it
+    (tmp_path / "demo.yaml").write_text("seed: 9\nworkers: 3\nfigures: false\n")
+    argv = ["--config", str(tmp_path / "demo.yaml"), "--workers", "2"]
+    assert demo_config(parser.parse_args(argv)) == DemoConfig(seed=9, workers=2, figures=False)
+
+
+def test_train_and_eval_detector_options_come_from_their_configs():
+    from strawpick.config import overlay
+    from strawpick.train.cli import EVAL_OPTIONS, TRAIN_FLAGS, TRAIN_GIVEN
+    from strawpick.train.detector.config import EvalConfig, TrainConfig
+
+    required = ["--cfg", "c.cfg", "--data", "d"]
+    parser = _command_parser(("train", "detector"))
+    _option_defaults_follow(parser, TrainConfig, (*TRAIN_FLAGS, *TRAIN_GIVEN))
+    values = values_of(parser.parse_args(required), (*TRAIN_FLAGS, *TRAIN_GIVEN))
+    built = TrainConfig(cfg=Path("c.cfg"), data=Path("d"), **overlay({}, values))
+    assert built == TrainConfig(cfg=Path("c.cfg"), data=Path("d"))
+    assert parser.parse_args([*required, "--resume"]).resume is True
+    with pytest.raises(SystemExit):  # still one or the other
+        parser.parse_args([*required, "--epochs", "2", "--max-batches", "3"])
+
+    parser = _command_parser(("eval", "detector"))
+    _option_defaults_follow(parser, EvalConfig, EVAL_OPTIONS)
+    args = parser.parse_args([*required, "--weights", "w.pt"])
+    built_eval = EvalConfig(Path("c.cfg"), Path("w.pt"), Path("d"), **values_of(args, EVAL_OPTIONS))
+    assert built_eval == EvalConfig(Path("c.cfg"), Path("w.pt"), Path("d"))
+
+
+def test_eval_tracker_options_come_from_tracking_eval_config():
+    from strawpick.config import from_mapping, overlay
+    from strawpick.sim_eval.tracking_cli import OPTIONS
+    from strawpick.sim_eval.tracking_eval import TrackingEvalConfig
+
+    parser = _command_parser(("eval", "tracker"))
+    _option_defaults_follow(parser, TrackingEvalConfig, OPTIONS)
+    values = {"sequences": "s", **values_of(parser.parse_args(["--sequences", "s"]), OPTIONS)}
+    built = from_mapping(TrackingEvalConfig, overlay({}, values), "test")
+    assert built == TrackingEvalConfig(sequences=Path("s"))
+    args = parser.parse_args(["--sequences", "s", "--classes", "1", "2", "--no-plots"])
+    assert values_of(args, OPTIONS)["classes"] == (1, 2) and args.plots is False
+    with pytest.raises(SystemExit):
+        parser.parse_args(["--sequences", "s", "--detections", "gt"])
+
+
+def test_calibration_board_options_come_from_board_config():
+    from strawpick.runtime.calibrate_cli import BOARD_OPTIONS, _board
+    from strawpick.runtime.charuco import BoardConfig
+
+    for path in (("calibrate", "board"), ("calibrate", "record")):
+        parser = _command_parser(path)
+        _option_defaults_follow(parser, BoardConfig, BOARD_OPTIONS)
+        argv = [] if path[1] == "board" else ["dir", "--robot", "m:f"]
+        assert _board(parser.parse_args(argv)) == BoardConfig()
+        changed = parser.parse_args([*argv, "--square", "0.03", "--marker", "0.02"])
+        assert _board(changed) == BoardConfig(square_length=0.03, marker_length=0.02)
+
+
+def test_a_renamed_or_optional_option():
+    parser = argparse.ArgumentParser()
+    add_options(parser, Example, ("rate", "check"), flags={"rate": "--r"}, given_only=True)
+    assert vars(parser.parse_args([])) == {"rate": None, "check": None}
+    assert vars(parser.parse_args(["--r", "2", "--no-check"])) == {"rate": 2.0, "check": False}
+    assert "--r R how far [m] (default: 0.25)" in " ".join(parser.format_help().split())
+    with pytest.raises(KeyError, match="Example has no field 'speed'"):
+        add_options(argparse.ArgumentParser(), Example, ("rate",), flags={"speed": "--s"})

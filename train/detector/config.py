@@ -22,15 +22,21 @@ class TrainConfig:
 
     cfg: Path
     data: Path
-    out: Path = Path("runs/detector")
-    weights: Path | None = None
+    out: Path = spec(Path("runs/detector"), help="run folder")
+    weights: Path | None = spec(
+        None,
+        help="start: darknet .weights (partial ok), .pt, or a shipped model's file name "
+        "(yolov4-tiny-strawberry.weights)",
+    )
     cutoff: int | None = spec(None, lo=1, help="layers of --weights to load (None: all held)")
-    freeze: bool = False  # freeze the layers loaded from --weights (transfer learning)
-    max_batches: int | None = spec(None, lo=1, help="optimiser steps (darknet iterations)")
+    freeze: bool = spec(False, help="freeze the layers loaded from --weights (transfer learning)")
+    max_batches: int | None = spec(
+        None, lo=1, help="optimiser steps (darknet iterations; None: the cfg's)"
+    )
     epochs: int | None = spec(None, lo=1, help="passes over the training images instead")
-    device: str = "cpu"
-    resume: bool = False
-    seed: int = 0
+    device: str = spec("cpu", help="cpu, cuda or cuda:N")
+    resume: bool = spec(False, help="continue the run in --out exactly")
+    seed: int = spec(0, help="data order, augmentation and initial weights")
     batch: int | None = spec(None, lo=1, help="images per optimiser step (all processes)")
     subdivisions: int | None = spec(None, lo=1, help="mini-batches per step (accumulation)")
     width: int | None = spec(None, lo=32, hi=4096, unit="px")
@@ -54,7 +60,12 @@ class TrainConfig:
     eval_at_end: bool = True
     checkpoint_every: int = spec(100, lo=1, help="steps between last.pt checkpoints")
     class_map: tuple[str, ...] = ()  # SRC=NAME entries (strawpick.datasets.class_map)
-    mix_data: Path | None = None  # a second dataset (synthetic) whose train images join training
+    mix_data: Path | None = spec(
+        None,
+        help="a second dataset (e.g. strawpick data synth output) whose train images join "
+        "training, so classes your data lacks (unripe) are not forgotten; validation stays "
+        "on --data",
+    )
     mix_images: int | None = spec(None, lo=1, help="mix_data images to add (None: all)")
     train_split: str = "train"
     valid_split: str = "valid"
@@ -90,14 +101,20 @@ class EvalConfig:
     cfg: Path
     weights: Path
     data: Path
-    out: Path = Path("runs/eval")
-    split: str = "valid"
-    device: str = "cpu"
-    width: int | None = spec(None, lo=32, hi=4096, unit="px")
-    height: int | None = spec(None, lo=32, hi=4096, unit="px")
-    conf_thresh: float = spec(EVAL_CONFIDENCE, lo=0.0, hi=1.0)
+    out: Path = spec(Path("runs/eval"), help="output folder")
+    split: str = spec("valid", help="split to evaluate (all images without one)")
+    device: str = spec("cpu", help="cpu, cuda or cuda:N")
+    width: int | None = spec(
+        None, lo=32, hi=4096, unit="px", help="network input width (None: the cfg's)"
+    )
+    height: int | None = spec(
+        None, lo=32, hi=4096, unit="px", help="network input height (None: the cfg's)"
+    )
+    conf_thresh: float = spec(EVAL_CONFIDENCE, lo=0.0, hi=1.0, help="AP score threshold")
     nms_iou: float = spec(NMS_IOU, lo=0.0, hi=1.0)
-    confusion_conf: float = spec(DETECTION_CONFIDENCE, lo=0.0, hi=1.0)
+    confusion_conf: float = spec(
+        DETECTION_CONFIDENCE, lo=0.0, hi=1.0, help="confidence of the confusion matrix"
+    )
     batch: int = spec(8, lo=1)
 
     def __post_init__(self) -> None:
