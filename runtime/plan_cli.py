@@ -2,10 +2,14 @@
 
 The scene, in the arm frame, metres::
 
-    {"target": {"center": [x, y, z], "size": [l, w, h]},
-     "obstacles": [{"center": [...], "size": [...], "cls": "ripe" | "unripe"}, ...],
+    {"target": {"center_m": [x, y, z], "size_m": [l, w, h]},
+     "obstacles": [{"center_m": [...], "size_m": [...], "cls": "ripe" | "unripe"}, ...],
      "gripper": {"r_gri": 0.0175}}
 
+The target and obstacles are berry records (:mod:`strawpick.runtime.records`), so a target and
+the berries of a ``strawpick perceive`` snapshot make a scene as they are; their other keys
+(``track_id``, ``score``, ``box_xyxy``) are not read. A scene with the earlier keys ``center``
+and ``size`` is still read, with one deprecation warning naming the new keys.
 Missing gripper values take their defaults; ``--config`` reads the planner's parameters and
 the arm from a runtime YAML. The output is the plan from this one look (see docs/planner.md for
 its keys). Refused (exit 2, the message naming the file and the field): a number that is not
@@ -17,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import re
 from collections.abc import Mapping
 from pathlib import Path
@@ -37,7 +42,10 @@ from strawpick.runtime.picking_config import (
 from strawpick.runtime.planning.push import low_point
 from strawpick.runtime.planning.stages import plan_scene
 from strawpick.runtime.planning.zigzag import plan_look_once
+from strawpick.runtime.records import CENTER_KEY, SIZE_KEY, read_box
 from strawpick.types import Box3D
+
+log = logging.getLogger(__name__)
 
 #: [m] the largest coordinate of a scene (arm frame): nothing a picking arm sees is farther
 SCENE_LIMIT = 100.0
@@ -45,20 +53,19 @@ SCENE_LIMIT = 100.0
 BOX_LIMIT = 1.0
 
 
-def _box(data: Any, where: str) -> Box3D:
-    if not isinstance(data, Mapping) or "center" not in data or "size" not in data:
-        raise ConfigError(f"{where}: expected an object with 'center' and 'size', got {data!r}")
+def _box(data: Any, where: str) -> tuple[Box3D, bool]:
+    """The box of one berry record and whether it used the earlier ``center``/``size`` keys."""
     try:
-        box = Box3D(data["center"], data["size"])
-    except (TypeError, ValueError) as exc:
+        box, legacy = read_box(data)
+    except ValueError as exc:
         raise ConfigError(f"{where}: {exc}") from None
     if np.abs(box.center).max() > SCENE_LIMIT:
         raise ConfigError(
-            f"{where}: center {box.center.tolist()} is beyond {SCENE_LIMIT:g} m of the arm"
+            f"{where}: {CENTER_KEY} {box.center.tolist()} is beyond {SCENE_LIMIT:g} m of the arm"
         )
     if box.size.max() > BOX_LIMIT:
-        raise ConfigError(f"{where}: size {box.size.tolist()} is over {BOX_LIMIT:g} m")
-    return box
+        raise ConfigError(f"{where}: {SIZE_KEY} {box.size.tolist()} is over {BOX_LIMIT:g} m")
+    return box, legacy
 
 
 def check_reach(target: Box3D, scara: ScaraConfig, planner: PlannerConfig, where: str) -> None:
@@ -88,12 +95,22 @@ def read_scene(path: str | Path) -> tuple[Box3D, list[Box3D], GripperConfig]:
     unknown = sorted(set(data) - {"target", "obstacles", "gripper"})
     if unknown:
         raise ConfigError(f"{path}: unknown key {unknown[0]!r} (known: gripper, obstacles, target)")
-    target = _box(data["target"], f"{path}: target")
+    target, legacy = _box(data["target"], f"{path}: target")
     obstacles = []
     for i, ob in enumerate(data.get("obstacles", [])):
         if isinstance(ob, Mapping) and ob.get("cls", "unripe") not in ("ripe", "unripe"):
             raise ConfigError(f"{path}: obstacles[{i}].cls: {ob['cls']!r} is not ripe or unripe")
-        obstacles.append(_box(ob, f"{path}: obstacles[{i}]"))
+        box, old = _box(ob, f"{path}: obstacles[{i}]")
+        obstacles.append(box)
+        legacy = legacy or old
+    if legacy:
+        log.warning(
+            "%s: the keys 'center' and 'size' are deprecated; name a box's centre and size "
+            "%r and %r (metres), as strawpick perceive writes them",
+            path,
+            CENTER_KEY,
+            SIZE_KEY,
+        )
     gripper = from_mapping(GripperConfig, data.get("gripper"), f"{path}: gripper")
     return target, obstacles, gripper
 

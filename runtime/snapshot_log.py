@@ -1,8 +1,9 @@
 """One JSON record per perception snapshot (``snapshots.jsonl`` of ``strawpick perceive``).
 
-Positions and sizes are in the arm frame in metres (5 decimals), boxes in image pixels
-(2 decimals), latencies in milliseconds. A snapshot whose timestamp is not finite has no line
-(:func:`snapshot_line`): NaN and infinities are not JSON.
+Each berry is a berry record (:mod:`strawpick.runtime.records`: ``center_m`` and ``size_m`` in
+the arm frame in metres, 5 decimals; ``box_xyxy`` in image pixels, 2 decimals; ``cls``,
+``track_id``, ``score``), latencies are in milliseconds. A snapshot whose timestamp is not
+finite has no line (:func:`snapshot_line`): NaN and infinities are not JSON.
 """
 
 from __future__ import annotations
@@ -11,18 +12,8 @@ import json
 import math
 from typing import Any
 
-from strawpick.types import Berry3D, Snapshot
-
-
-def berry_record(b: Berry3D) -> dict[str, Any]:
-    return {
-        "cls": b.cls,
-        "track_id": b.track_id,
-        "score": round(b.score, 4),
-        "center_m": [round(float(v), 5) for v in b.box.center],
-        "size_m": [round(float(v), 5) for v in b.box.size],
-        "box_xyxy": None if b.box_xyxy is None else [round(float(v), 2) for v in b.box_xyxy],
-    }
+from strawpick.runtime.records import berry_record
+from strawpick.types import Snapshot
 
 
 def snapshot_record(index: int, s: Snapshot) -> dict[str, Any]:

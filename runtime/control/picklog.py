@@ -9,8 +9,9 @@ fields:
   readings: ``berry_inside``, ``passed_cutter``, the tip), ``target_lost``, ``target_found``,
   ``refused`` (an unreachable goal), ``timeout``, ``skip``, ``arm_limit``, ``cut``,
   ``pick_ended`` (outcome, reason), ``retreat_failed``.
-- ``snapshot``: ``timestamp``, ``target`` (centre, size, track id) or null, ``stale``,
-  ``obstacles`` (centre, size, cls), ``latency``.
+- ``snapshot``: ``timestamp``, ``target`` or null, ``stale``, ``obstacles``, ``latency``;
+  the target and each obstacle a berry record (:mod:`strawpick.runtime.records`:
+  ``center_m``, ``size_m``, ``cls``, ``track_id``, ``score``, ``box_xyxy``).
 - ``plan``: ``stage`` and the plan's own ``to_dict()`` (stage 1 or a drag-push round).
 - ``command``: ``stage``, ``op`` (``move``, ``servo``, ``open``, ``close``, ``stop``) and its
   arguments (joint targets, Cartesian goals, joint speeds).
@@ -30,7 +31,8 @@ from typing import Any
 import numpy as np
 
 from strawpick.runtime.hardware import Clock
-from strawpick.types import Berry3D, Box3D, Snapshot
+from strawpick.runtime.records import berry_record
+from strawpick.types import Snapshot
 
 
 def jsonable(value: Any) -> Any:
@@ -52,14 +54,6 @@ def jsonable(value: Any) -> Any:
     if isinstance(value, Path):
         return str(value)
     return value
-
-
-def box_record(box: Box3D) -> dict[str, Any]:
-    return {"center": jsonable(box.center), "size": jsonable(box.size)}
-
-
-def berry_record(berry: Berry3D) -> dict[str, Any]:
-    return {**box_record(berry.box), "cls": berry.cls, "track_id": berry.track_id}
 
 
 @dataclass

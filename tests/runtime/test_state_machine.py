@@ -367,7 +367,7 @@ def test_hybrid_plus_predicts_a_moving_target():
     # the servo aimed ahead of the target's measured position
     goals = [c for c in r.log.records if c["kind"] == "command" and c.get("op") == "servo"]
     snaps = [s for s in r.log.records if s["kind"] == "snapshot"]
-    assert goals[-1]["goal"][0] > snaps[-1]["target"]["center"][0] + 0.001
+    assert goals[-1]["goal"][0] > snaps[-1]["target"]["center_m"][0] + 0.001
 
 
 def test_harvest_picks_every_reachable_ripe_berry_once():
