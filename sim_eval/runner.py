@@ -19,7 +19,7 @@ import traceback
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -41,10 +41,13 @@ from strawpick.sim_eval.recorder import (
 )
 from strawpick.sim_eval.suites import EpisodeTask, SuiteConfig
 
+if TYPE_CHECKING:  # the world imports MuJoCo: imported when an episode runs
+    from strawpick.sim_eval.world import World
+
 SCHEMA = 1
 
 
-def _world(task: EpisodeTask, suite: SuiteConfig) -> Any:
+def _world(task: EpisodeTask, suite: SuiteConfig) -> World:
     from strawpick.sim_eval.disturbance import with_disturbances
     from strawpick.sim_eval.scenario import generate, with_shake
     from strawpick.sim_eval.world import World, WorldConfig
@@ -60,7 +63,7 @@ def _world(task: EpisodeTask, suite: SuiteConfig) -> Any:
 class _LazyCamera:
     """The simulated D435, created on its first use (the oracle never renders)."""
 
-    def __init__(self, world: Any, seed: int) -> None:
+    def __init__(self, world: World, seed: int) -> None:
         self._world, self._seed = world, seed
         self._cam: Any = None
 
@@ -83,7 +86,7 @@ class _LazyCamera:
             self._cam.close()
 
 
-def truth_fn(world: Any, recorder: Recorder) -> Any:
+def truth_fn(world: World, recorder: Recorder) -> Any:
     """Ground truth for the oracle: every uncut berry; those inside the gripper are hidden."""
 
     def truth() -> list[TrueBerry]:
@@ -96,14 +99,14 @@ def truth_fn(world: Any, recorder: Recorder) -> Any:
     return truth
 
 
-def initial_layers(world: Any, target: int, cfg: PickingConfig) -> dict[int, str | None]:
+def initial_layers(world: World, target: int, cfg: PickingConfig) -> dict[int, str | None]:
     """Each berry's RoI layer around the target at the start (the planner's own definition)."""
     t_box = world.berry_box(target)
     geom = layer_geometry(t_box, cfg.gripper, cfg.planner)
     return {b: layer_of(t_box, world.berry_box(b), geom) for b in world.berry_ids if b != target}
 
 
-def initial_visibility(world: Any) -> dict[int, float]:
+def initial_visibility(world: World) -> dict[int, float]:
     cam = world.cfg.camera
     truth = [
         TrueBerry(b, world.berry_class(b), world.berry_box(b))
@@ -115,7 +118,7 @@ def initial_visibility(world: Any) -> dict[int, float]:
     return {b.id: float(v) for b, v in zip(truth, vis, strict=True)}
 
 
-def gripper_spheres(world: Any) -> Any:
+def gripper_spheres(world: World) -> Any:
     """The gripper as the oracle's occluders: spheres of the open ring's outer radius at the
     ring and down its cavity (the body under the ring that hides and shades the berries)."""
     g = world.cfg.gripper
@@ -128,7 +131,7 @@ def gripper_spheres(world: Any) -> Any:
 
 
 def _perception(
-    task: EpisodeTask, suite: SuiteConfig, world: Any, robot: Robot, recorder: Recorder
+    task: EpisodeTask, suite: SuiteConfig, world: World, robot: Robot, recorder: Recorder
 ) -> Any:
     """The episode's PerceptionSource, answering at once in simulation time (the oracle; the
     ONNX loop, whose compute is wall time): :func:`_setup` charges the latency."""
@@ -151,7 +154,7 @@ def _perception(
 
 
 def acquire_target(
-    perception: Any, world: Any, target: int, oracle: bool, looks: int
+    perception: Any, world: World, target: int, oracle: bool, looks: int
 ) -> int | None:
     """Look up to ``looks`` times until the scene's target is seen; its track id, else None.
 
@@ -180,7 +183,7 @@ def acquire_target(
     return None
 
 
-def p1_errors(world: Any, snap: Any, planner_offset: float) -> list[dict[str, Any]]:
+def p1_errors(world: World, snap: Any, planner_offset: float) -> list[dict[str, Any]]:
     """Fig. 12: for every berry of the first look, |P1 - true tip| (P1 = the perceived box's
     bottom centre, ``offset_push`` lower, as the planner would plan it for that berry)."""
     from strawpick.sim_eval.recorder import _nearest
@@ -204,7 +207,7 @@ def p1_errors(world: Any, snap: Any, planner_offset: float) -> list[dict[str, An
     return out
 
 
-def _detachment(world: Any, rec: Recorder, target: int) -> tuple[bool, bool, tuple[int, ...]]:
+def _detachment(world: World, rec: Recorder, target: int) -> tuple[bool, bool, tuple[int, ...]]:
     """(target cut, target held, other berries clamped) once the fingers have closed and cut.
 
     Another berry is clamped (the paper's "other peduncle clamped": its peduncle caught
@@ -236,7 +239,7 @@ class _Episode:
     """The live objects of one episode."""
 
     suite: SuiteConfig
-    world: Any
+    world: World
     target: int
     cfg: PickingConfig
     slot: _Slot
@@ -348,7 +351,7 @@ def _judged_pick(ep: _Episode, oracle: bool) -> dict[str, Any]:
     }
 
 
-def plant_targets(world: Any, target: int, radius: float) -> list[int]:
+def plant_targets(world: World, target: int, radius: float) -> list[int]:
     """The ripe berries of the target's plant, in picking order: the scene's target, then the
     others within ``radius`` (horizontal, of the target's centre) nearest first."""
     c = world.berry_center(target)[:2]
@@ -360,7 +363,7 @@ def plant_targets(world: Any, target: int, radius: float) -> list[int]:
     return [target] + [b for d, b in sorted(near) if d <= radius]
 
 
-def _to_punnet(world: Any) -> None:
+def _to_punnet(world: World) -> None:
     """Every cut berry leaves the scene (the robot drops what it picked into a punnet): moved
     to rest on the floor 2 m along the row, out of every view and every path."""
     import mujoco
@@ -374,7 +377,7 @@ def _to_punnet(world: Any) -> None:
     mujoco.mj_forward(m, d)
 
 
-def _unstable(world: Any) -> bool:
+def _unstable(world: World) -> bool:
     """MuJoCo met a bad acceleration (and reset the data): the world is no longer the scene."""
     import mujoco
 
