@@ -191,7 +191,7 @@ def write(ds: DetectionSet, out: Path) -> None:
             for i, (b, c) in enumerate(zip(s.boxes_xyxy, s.classes, strict=True))
         ]
         target = out / json_path(s.image)
-        doc = {
+        doc: dict[str, Any] = {
             "version": LABELME_VERSION,
             "flags": {},
             "shapes": shapes,

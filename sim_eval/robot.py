@@ -202,17 +202,18 @@ class SimGripper:
         self._cmd += float(np.clip(self._target - self._cmd, -step, step))
         world.data.ctrl[world.finger_act] = self._cmd
         if self._closing_from is not None:
-            self._cut(world)
+            self._cut(world, self._closing_from)
 
-    def _cut(self, world: World) -> None:
-        """Cut the peduncles the closing fingers reach (those inside the ring at close())."""
+    def _cut(self, world: World, closing_from: float) -> None:
+        """Cut the peduncles the closing fingers reach (those inside ``closing_from``, the ring
+        at close())."""
         ring = world.ring_radius()
         fully = ring <= self.cfg.closed_radius + 0.002
         for b in world.berry_ids:
             if world.is_cut(b):
                 continue
             crossing = world.peduncle_crossing(b)
-            if crossing is None or crossing >= self._closing_from:
+            if crossing is None or crossing >= closing_from:
                 continue
             if fully or ring <= crossing + 0.002:  # clear radius: inner surfaces
                 world.cut(b)

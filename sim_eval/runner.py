@@ -19,7 +19,7 @@ import traceback
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
@@ -27,7 +27,7 @@ from strawpick.config import save_yaml
 from strawpick.runtime.control.stream import LatencyStream
 from strawpick.runtime.hardware import Robot
 from strawpick.runtime.picking_config import GripperConfig as PickGripper
-from strawpick.runtime.picking_config import PickingConfig
+from strawpick.runtime.picking_config import Method, PickingConfig
 from strawpick.runtime.planning.layers import layer_geometry, layer_of
 from strawpick.runtime.safety import guarded_robot
 from strawpick.sim_eval.judge import judge
@@ -277,26 +277,27 @@ def _setup(task: EpisodeTask, frames: list[np.ndarray] | None = None) -> _Episod
     world = _world(task, suite)
     target = int(world.scenario.target)
     cfg = PickingConfig(
-        method=task.method,
+        method=cast(Method, task.method),  # one of METHODS: EpisodeTask checks it
         gripper=PickGripper(r_gri=world.cfg.gripper.r_gri),
         scara=world.cfg.scara,
     )
     slot = _Slot()
+    rec = cast(Recorder, slot)  # the wrappers see the recorder of the pick in progress
     camera = _LazyCamera(world, task.noise_seed)
     robot = Robot(
         SimArm(world),
-        RecordingGripper(SimGripper(world), slot),
+        RecordingGripper(SimGripper(world), rec),
         camera,
-        RecordingClock(SimClock(world), slot),
+        RecordingClock(SimClock(world), rec),
         world.cfg.camera.camera_to_arm,
     )
     robot = guarded_robot(robot, cfg.scara, cfg.control.dt)  # as every driver, behind the guard
-    source = _perception(task, suite, world, robot, slot)
+    source = _perception(task, suite, world, robot, rec)
     # looks beside the control loop, each released the loop's latency after its grab in
     # simulation time (the same for the oracle and the model: episodes do not depend on the
     # host's speed), while the arm runs its last command
     stream = LatencyStream(source, robot.clock, suite.oracle.latency, cfg.control.dt)
-    perception = RecordingPerception(stream, slot, camera, frames)
+    perception = RecordingPerception(stream, rec, camera, frames)
     ep = _Episode(suite, world, target, cfg, slot, robot, source, perception)
     _new_pick(ep, target)
     return ep

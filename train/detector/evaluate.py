@@ -27,6 +27,7 @@ from strawpick.datasets.torch_dataset import DetectionTorchDataset, collate_fn
 from strawpick.datasets.validate import check_classes
 from strawpick.metrics import ClassCurve, GroundTruth, class_curve, confusion_matrix
 from strawpick.models.checkpoint import DETECTOR_TRAINING, detector_weights, read_checkpoint_of
+from strawpick.models.darknet import Darknet
 from strawpick.models.weights import load_darknet_weights
 from strawpick.models.yolo import YoloHead, decode
 from strawpick.preprocess import boxes_network_to_image, letterbox_geometry
@@ -200,7 +201,7 @@ def write_eval_outputs(
     return paths
 
 
-def load_model_weights(model: nn.Module, path: Path) -> None:
+def load_model_weights(model: Darknet, path: Path) -> None:
     """Weights from a strawpick checkpoint (``.pt``: the EMA weights when it holds them) or a
     darknet ``.weights`` file."""
     if path.suffix == ".pt":

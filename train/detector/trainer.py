@@ -22,7 +22,7 @@ import time
 from collections.abc import Iterator
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import torch
 from torch import nn
@@ -106,8 +106,9 @@ class Run:
     interrupted: bool = False  # Ctrl-C seen: checkpoint at the end of this step and stop
 
     @property
-    def eval_model(self) -> nn.Module:
-        return self.ema.module if self.ema is not None else self.model
+    def eval_model(self) -> Darknet:
+        """The weights evaluated and saved: the moving average when there is one."""
+        return cast(Darknet, self.ema.module) if self.ema is not None else self.model
 
 
 def _max_steps(config: TrainConfig, cfg: DarknetCfg, spec: StreamSpec) -> int:
