@@ -6,47 +6,12 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from strawpick.geometry import Intrinsics
-from strawpick.sim_eval.oracle import OraclePerception, TrueBerry, covered_fractions
-from strawpick.sim_eval.suites import OracleConfig
+from strawpick.sim_eval.oracle import TrueBerry, covered_fractions
 from strawpick.types import Box3D
-
-# camera at the arm origin looking along +y (arm), optical x = arm x, optical y = -arm z
-C2A = np.array([[1.0, 0, 0, 0], [0, 0, 1, 0], [0, -1, 0, 0], [0, 0, 0, 1]])
-INTR = Intrinsics.from_fov(640, 480, 69.0, 42.0)
-EXACT = OracleConfig(
-    position_noise=0,
-    depth_noise=0,
-    size_noise=0,
-    miss_rate=0,
-    occlusion_miss=0,
-    min_visible=0.01,
-    occlusion_bias=0,
-    latency=0,
-    calibration_error=0,
-    calibration_rot=0,
-    shadow_flip=0,
-    id_switch=0,
-)
-
-
-class Clock:
-    t = 0.0
-
-    def now(self):
-        return self.t
-
-    def sleep(self, s):
-        self.t += s
 
 
 def _berry(i, x, y=0.3, z=0.0, cls="ripe"):
     return TrueBerry(i, cls, Box3D([x, y, z], [0.03, 0.03, 0.035]))
-
-
-def _oracle(truth, cfg, occluders=None, seed=0):
-    rng = np.random.default_rng(seed)
-    return OraclePerception(lambda: truth, Clock(), C2A, INTR, cfg, rng, occluders=occluders)
 
 
 def test_covered_fraction_of_an_ellipse_by_nearer_discs():
@@ -60,13 +25,15 @@ def test_covered_fraction_of_an_ellipse_by_nearer_discs():
     assert covered_fractions(box, depth, np.zeros((0, 3)), np.zeros(0))[0] == 0.0
 
 
-def test_the_gripper_hides_what_it_covers_and_its_shadow_turns_ripe_to_unripe():
+def test_the_gripper_hides_what_it_covers_and_its_shadow_turns_ripe_to_unripe(
+    oracle_of, exact_oracle
+):
     truth = [_berry(0, 0.0)]
     # a 20 mm sphere 10 cm in front of the berry and 6 mm to its side: about half covered
     gripper = [(np.array([0.006, 0.2, 0.0]), 0.010)]
-    never = _oracle(truth, replace(EXACT, shadow_flip=1.0))  # no gripper, no shadow
+    never = oracle_of(truth, replace(exact_oracle, shadow_flip=1.0))  # no gripper, no shadow
     assert all(never.snapshot().berries[0].cls == "ripe" for _ in range(50))
-    o = _oracle(truth, replace(EXACT, shadow_flip=1.0), occluders=lambda: gripper)
+    o = oracle_of(truth, replace(exact_oracle, shadow_flip=1.0), occluders=lambda: gripper)
     shade = o._shade(*_boxes(o, truth))[0]
     assert 0.3 < shade < 0.7
     looks = [o.snapshot().berries for _ in range(2000)]
@@ -74,20 +41,20 @@ def test_the_gripper_hides_what_it_covers_and_its_shadow_turns_ripe_to_unripe():
     assert unripe == pytest.approx(shade, abs=0.04)  # flip rate = shadow_flip x shaded share
     assert all(b[0].track_id is None for b in looks if b[0].cls == "unripe")
     # a gripper in front of the whole berry hides it (below min_visible)
-    hidden = _oracle(truth, EXACT, occluders=lambda: [(np.array([0.0, 0.2, 0.0]), 0.02)])
+    hidden = oracle_of(truth, exact_oracle, occluders=lambda: [(np.array([0.0, 0.2, 0.0]), 0.02)])
     assert hidden.snapshot().berries == ()
 
 
 def _boxes(o, truth):
     from strawpick.sim_eval.oracle import image_boxes
 
-    boxes, depth, _ = image_boxes(truth, o._arm_to_cam, INTR)
+    boxes, depth, _ = image_boxes(truth, o._arm_to_cam, o._intr)
     return boxes, depth
 
 
-def test_two_ripe_berries_that_cross_swap_identities():
+def test_two_ripe_berries_that_cross_swap_identities(oracle_of, exact_oracle):
     truth = [_berry(0, -0.05), _berry(1, 0.05, y=0.32)]
-    o = _oracle(truth, replace(EXACT, id_switch=1.0))
+    o = oracle_of(truth, replace(exact_oracle, id_switch=1.0))
     o.set_target(0)
     assert o.snapshot().target.box.center[0] == pytest.approx(-0.05)
     truth[0], truth[1] = _berry(0, 0.002), _berry(1, 0.0, y=0.32)  # now they overlap
@@ -99,7 +66,7 @@ def test_two_ripe_berries_that_cross_swap_identities():
     assert o.switches == 1 and s.target.box.center[1] == pytest.approx(0.32)
     # the same crossing with switches off keeps the identities
     truth2 = [_berry(0, -0.05), _berry(1, 0.05, y=0.32)]
-    keep = _oracle(truth2, EXACT)
+    keep = oracle_of(truth2, exact_oracle)
     keep.set_target(0)
     keep.snapshot()
     truth2[0], truth2[1] = _berry(0, 0.002), _berry(1, 0.0, y=0.32)
@@ -107,9 +74,9 @@ def test_two_ripe_berries_that_cross_swap_identities():
     assert keep.switches == 0
 
 
-def test_unripe_berries_never_swap():
+def test_unripe_berries_never_swap(oracle_of, exact_oracle):
     truth = [_berry(0, -0.05), _berry(1, 0.05, y=0.32, cls="unripe")]
-    o = _oracle(truth, replace(EXACT, id_switch=1.0))
+    o = oracle_of(truth, replace(exact_oracle, id_switch=1.0))
     o.set_target(0)
     o.snapshot()
     truth[0], truth[1] = _berry(0, 0.002), _berry(1, 0.0, y=0.32, cls="unripe")

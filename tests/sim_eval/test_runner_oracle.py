@@ -5,51 +5,19 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from strawpick.geometry import Intrinsics
 from strawpick.runtime.hardware import PerceptionSource
-from strawpick.sim_eval.oracle import OraclePerception, TrueBerry, visible_fractions
+from strawpick.sim_eval.oracle import TrueBerry, visible_fractions
 from strawpick.sim_eval.suites import OracleConfig
 from strawpick.types import Box3D
-
-# camera at the arm origin looking along +y (arm), optical x = arm x, optical y = -arm z
-C2A = np.array([[1.0, 0, 0, 0], [0, 0, 1, 0], [0, -1, 0, 0], [0, 0, 0, 1]])
-INTR = Intrinsics.from_fov(640, 480, 69.0, 42.0)
-EXACT = OracleConfig(
-    position_noise=0,
-    depth_noise=0,
-    size_noise=0,
-    miss_rate=0,
-    occlusion_miss=0,
-    min_visible=0.01,
-    occlusion_bias=0,
-    latency=0,
-    calibration_error=0,
-    calibration_rot=0,
-)
-
-
-class FakeClock:
-    def __init__(self):
-        self.t = 0.0
-
-    def now(self):
-        return self.t
-
-    def sleep(self, s):
-        self.t += s
 
 
 def _berry(i, x, y, z, cls="ripe", hidden=False):
     return TrueBerry(i, cls, Box3D([x, y, z], [0.03, 0.03, 0.035]), hidden)
 
 
-def _oracle(truth, cfg=EXACT, seed=0):
-    return OraclePerception(lambda: truth, FakeClock(), C2A, INTR, cfg, np.random.default_rng(seed))
-
-
-def test_exact_oracle_returns_ground_truth_and_the_target():
+def test_exact_oracle_returns_ground_truth_and_the_target(oracle_of):
     truth = [_berry(0, 0.0, 0.3, 0.0), _berry(1, 0.06, 0.3, 0.0, "unripe")]
-    o = _oracle(truth)
+    o = oracle_of(truth)
     assert isinstance(o, PerceptionSource)
     o.set_target(0)
     s = o.snapshot()
@@ -60,9 +28,9 @@ def test_exact_oracle_returns_ground_truth_and_the_target():
     assert x1 < 320 < x2 and y1 < 240 < y2
 
 
-def test_hidden_target_goes_stale_and_keeps_its_last_position():
+def test_hidden_target_goes_stale_and_keeps_its_last_position(oracle_of):
     truth = [_berry(0, 0.0, 0.3, 0.0)]
-    o = _oracle(truth)
+    o = oracle_of(truth)
     o.set_target(0)
     first = o.snapshot().target
     truth[0] = replace(truth[0], box=Box3D([0.02, 0.3, 0.01], [0.03, 0.03, 0.035]), hidden=True)
@@ -70,21 +38,21 @@ def test_hidden_target_goes_stale_and_keeps_its_last_position():
     assert s.target_stale and s.target is first and s.berries == ()
 
 
-def test_a_berry_behind_another_is_occluded_and_missed():
+def test_a_berry_behind_another_is_occluded_and_missed(oracle_of, exact_oracle):
     front, back = _berry(1, 0.0, 0.25, 0.0, "unripe"), _berry(0, 0.0, 0.32, 0.0)
-    o = _oracle([front, back], replace(EXACT, min_visible=0.3))
+    o = oracle_of([front, back], replace(exact_oracle, min_visible=0.3))
     o.set_target(0)
     s = o.snapshot()
     assert s.target is None and len(s.berries) == 1
     boxes = np.array([[300, 220, 340, 260], [0, 0, 20, 20], [310, 220, 350, 260.0]])
-    vis, occ = visible_fractions(boxes, np.array([0.3, 0.3, 0.4]), INTR)
+    vis, occ = visible_fractions(boxes, np.array([0.3, 0.3, 0.4]), o._intr)
     assert vis[0] == 1.0 and vis[1] == 1.0 and 0.0 < vis[2] < 0.5 and occ[2] == 0.3
 
 
-def test_latency_advances_the_clock_and_the_noise_is_seeded():
+def test_latency_advances_the_clock_and_the_noise_is_seeded(oracle_of):
     truth = [_berry(0, 0.0, 0.3, 0.0)]
     cfg = OracleConfig(miss_rate=0, latency=0.1)
-    a, b = _oracle(truth, cfg, seed=3), _oracle(truth, cfg, seed=3)
+    a, b = oracle_of(truth, cfg, seed=3), oracle_of(truth, cfg, seed=3)
     a.set_target(0), b.set_target(0)
     sa, sb = a.snapshot(), b.snapshot()
     assert a._clock.now() == pytest.approx(0.1) and sa.timestamp == 0.0
