@@ -6,44 +6,49 @@ import argparse
 from pathlib import Path
 
 from strawpick.cli import Command
+from strawpick.models.descriptor_config import DescriptorConfig
+from strawpick.options import add_options, values_of
+from strawpick.train.reid.config import ReidTrainConfig
+
+#: the ReidTrainConfig fields the command exposes; a flag not given keeps the YAML's value
+OPTIONS = (
+    "out",
+    "epochs",
+    "identities_per_batch",
+    "crops_per_identity",
+    "lr",
+    "device",
+    "workers",
+    "seed",
+    "resume",
+    "progress",
+)
+RENAMED = {"identities_per_batch": "--p", "crops_per_identity": "--k", "progress": "--no-progress"}
 
 
 def _configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--data", type=Path, required=True, help="identity folders (flat or split)")
-    p.add_argument("--out", type=Path, help="run folder (default runs/reid)")
-    p.add_argument("--epochs", type=int, help="epochs (default 30)")
-    p.add_argument("--p", type=int, dest="identities_per_batch", help="identities per batch (32)")
-    p.add_argument("--k", type=int, dest="crops_per_identity", help="crops per identity (4)")
-    p.add_argument("--lr", type=float, help="Adam learning rate (1e-3)")
-    p.add_argument("--input-size", type=int, nargs=2, metavar=("H", "W"), help="crop size (128 64)")
-    p.add_argument("--device", help="cpu, cuda or cuda:N (default cpu)")
-    p.add_argument("--workers", type=int, help="data loader workers (default 0)")
-    p.add_argument("--seed", type=int, help="batches, augmentation and initial weights")
-    p.add_argument("--resume", action="store_true", help="continue from OUT/last.pt")
+    add_options(p, ReidTrainConfig, OPTIONS[:5], flags=RENAMED, given_only=True)
+    h, w = DescriptorConfig().input_hw
+    p.add_argument(
+        "--input-size",
+        type=int,
+        nargs=2,
+        metavar=("H", "W"),
+        help=f"crop size, descriptor.input_hw [px] (default: {h} {w})",
+    )
+    add_options(p, ReidTrainConfig, OPTIONS[5:], flags=RENAMED, given_only=True)
     p.add_argument("--config", type=Path, help="YAML with more ReidTrainConfig fields")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def _run(args: argparse.Namespace) -> int:
     from strawpick.config import from_mapping, load_mapping, overlay
-    from strawpick.train.reid.trainer import ReidTrainConfig, train_reid
+    from strawpick.train.reid.trainer import train_reid
 
     # the file's own keys only, so that flags and the file combine (--data with a file
     # that has no data key); the merged mapping is validated as a whole below
     base = load_mapping(args.config) if args.config else {}
-    cli = {
-        "data": args.data,
-        "out": args.out,
-        "epochs": args.epochs,
-        "identities_per_batch": args.identities_per_batch,
-        "crops_per_identity": args.crops_per_identity,
-        "lr": args.lr,
-        "device": args.device,
-        "workers": args.workers,
-        "seed": args.seed,
-        "resume": args.resume or None,
-        "progress": False if args.no_progress else None,
-    }
+    cli = {"data": args.data, **values_of(args, OPTIONS)}
     values = overlay(base, cli)
     if args.input_size:
         values["descriptor"] = {**values.get("descriptor", {}), "input_hw": args.input_size}

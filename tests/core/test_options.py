@@ -183,3 +183,23 @@ def test_a_renamed_or_optional_option():
     assert "--r R how far [m] (default: 0.25)" in " ".join(parser.format_help().split())
     with pytest.raises(KeyError, match="Example has no field 'speed'"):
         add_options(argparse.ArgumentParser(), Example, ("rate",), flags={"speed": "--s"})
+
+
+def test_train_reid_options_come_from_reid_train_config(tmp_path: Path):
+    import subprocess
+    import sys
+
+    from strawpick.config import from_mapping, overlay
+    from strawpick.train.reid.config import ReidTrainConfig
+    from strawpick.train.reid_cli import OPTIONS
+
+    parser = _command_parser(("train", "reid"))
+    _option_defaults_follow(parser, ReidTrainConfig, OPTIONS)
+    values = {"data": "d", **values_of(parser.parse_args(["--data", "d"]), OPTIONS)}
+    assert from_mapping(ReidTrainConfig, overlay({}, values), "t") == ReidTrainConfig(Path("d"))
+    args = parser.parse_args(["--data", "d", "--p", "6", "--k", "3", "--no-progress"])
+    assert (args.identities_per_batch, args.crops_per_identity, args.progress) == (6, 3, False)
+    # the options are read without torch: the config lives apart from the trainer
+    code = "import sys, strawpick.train.reid_cli; print('torch' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"

@@ -16,7 +16,7 @@ import json
 import sys
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -26,7 +26,7 @@ import torch.nn.functional as F
 from torch.utils.data import DataLoader
 from tqdm import tqdm
 
-from strawpick.config import check_range, save_yaml, spec, to_mapping
+from strawpick.config import save_yaml, to_mapping
 from strawpick.datasets.reid import (
     IdentitySet,
     is_split_layout,
@@ -38,44 +38,11 @@ from strawpick.datasets.reid import (
 from strawpick.errors import CheckpointError, UsageError
 from strawpick.metrics import cmc_map
 from strawpick.models.checkpoint import DESCRIPTOR, read_checkpoint_of, write_checkpoint
-from strawpick.models.descriptor import CosineSoftmax, Descriptor, DescriptorConfig
+from strawpick.models.descriptor import CosineSoftmax, Descriptor
+from strawpick.train.reid.config import ReidTrainConfig
 from strawpick.train.reid.data import CropDataset, PKBatchSampler, augment_batch
 
 CSV_FIELDS = ("epoch", "steps", "loss", "train_acc", "kappa", "rank1", "rank5", "mAP", "seconds")
-
-
-@dataclass(frozen=True)
-class ReidTrainConfig:
-    """What ``strawpick train reid`` runs; saved as ``config.yaml`` beside the outputs."""
-
-    data: Path
-    out: Path = Path("runs/reid")
-    epochs: int = spec(30, lo=1, hi=100_000)
-    identities_per_batch: int = spec(32, lo=1, hi=4096, help="P")
-    crops_per_identity: int = spec(4, lo=1, hi=1024, help="K")
-    steps_per_epoch: int = spec(0, lo=0, help="0: crops / (P K), at least 1")
-    lr: float = spec(1e-3, lo=0.0, hi=1.0)
-    kappa_init: float = spec(
-        0.6931471805599453, lo=1e-3, hi=100.0, help="cosine softmax scale at the start (log 2)"
-    )
-    flip: bool = True
-    jitter: float = spec(0.2, lo=0.0, hi=1.0, help="brightness/contrast/saturation range")
-    validation_fraction: float = spec(0.15, lo=0.0, hi=0.9, help="for a flat identity set")
-    max_queries: int = spec(5, lo=1, help="validation queries per identity")
-    descriptor: DescriptorConfig = field(default_factory=DescriptorConfig)
-    seed: int = 0
-    device: str = "cpu"
-    workers: int = spec(0, lo=0, hi=64)
-    resume: bool = False
-    tensorboard: bool = True
-    progress: bool = True
-
-    def __post_init__(self) -> None:
-        check_range(self)
-        if not (self.device == "cpu" or self.device.startswith(("cuda", "mps"))):
-            raise ValueError(
-                f"ReidTrainConfig.device: expected cpu, cuda or cuda:N, got {self.device!r}"
-            )
 
 
 @dataclass(frozen=True)
