@@ -7,6 +7,14 @@ import argparse
 from pathlib import Path
 
 from strawpick.cli import Command
+from strawpick.models.embedding_head_config import EmbeddingHeadConfig
+from strawpick.options import add_options, values_of
+from strawpick.train.embedding.config import EmbeddingTrainConfig
+
+#: the EmbeddingTrainConfig fields the command exposes; a flag not given keeps the YAML's value
+OPTIONS = ("out", "epochs", "model_version", "seed", "progress")
+#: the fields of its ``head`` (EmbeddingHeadConfig) the command exposes
+HEAD_OPTIONS = ("layer", "pool", "sampling")
 
 
 def _configure(p: argparse.ArgumentParser) -> None:
@@ -20,21 +28,15 @@ def _configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--cfg", help="darknet cfg (path or bundled name) for .weights")
     p.add_argument("--sequences", type=Path, required=True, help="MOT training sequences")
     p.add_argument("--val-sequences", type=Path, required=True, help="MOT validation sequences")
-    p.add_argument("--out", type=Path, help="run folder (default runs/embedding_head)")
-    p.add_argument("--layer", type=int, help="cfg layer pooled (default 16)")
-    p.add_argument("--pool", type=int, help="RoI cells per side (default 1)")
-    p.add_argument("--sampling", type=int, help="bilinear samples per cell and axis (default 1)")
-    p.add_argument("--epochs", type=int, help="epochs (default 40)")
-    p.add_argument("--model-version", help="the head's model_version metadata")
-    p.add_argument("--seed", type=int, help="box jitter, batches and initial weights")
+    add_options(p, EmbeddingTrainConfig, ("out",), given_only=True)
+    add_options(p, EmbeddingHeadConfig, HEAD_OPTIONS, given_only=True)
+    add_options(p, EmbeddingTrainConfig, OPTIONS[1:], given_only=True)
     p.add_argument("--config", type=Path, help="YAML with more EmbeddingTrainConfig fields")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def _run(args: argparse.Namespace) -> int:
     from strawpick.config import from_mapping, load_mapping, overlay
     from strawpick.pipelines.embedding_head import train_and_export_embedding_head
-    from strawpick.train.embedding.trainer import EmbeddingTrainConfig
 
     base = load_mapping(args.config) if args.config else {}
     cli = {
@@ -43,14 +45,10 @@ def _run(args: argparse.Namespace) -> int:
         "cfg": args.cfg,
         "sequences": args.sequences,
         "val_sequences": args.val_sequences,
-        "out": args.out,
-        "epochs": args.epochs,
-        "model_version": args.model_version,
-        "seed": args.seed,
-        "progress": False if args.no_progress else None,
+        **values_of(args, OPTIONS),
     }
     values = overlay(base, cli)
-    head = {"layer": args.layer, "pool": args.pool, "sampling": args.sampling}
+    head = values_of(args, HEAD_OPTIONS)
     if any(v is not None for v in head.values()):
         values["head"] = overlay(values.get("head", {}), head)
     cfg = from_mapping(EmbeddingTrainConfig, values, "train embedding-head")

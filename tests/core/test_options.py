@@ -203,3 +203,28 @@ def test_train_reid_options_come_from_reid_train_config(tmp_path: Path):
     code = "import sys, strawpick.train.reid_cli; print('torch' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_train_embedding_head_options_come_from_its_configs():
+    import subprocess
+    import sys
+
+    from strawpick.config import from_mapping, overlay
+    from strawpick.models.embedding_head_config import EmbeddingHeadConfig
+    from strawpick.pipelines.embedding_head_cli import HEAD_OPTIONS, OPTIONS
+    from strawpick.train.embedding.config import EmbeddingTrainConfig
+
+    parser = _command_parser(("train", "embedding-head"))
+    _option_defaults_follow(parser, EmbeddingTrainConfig, OPTIONS)
+    _option_defaults_follow(parser, EmbeddingHeadConfig, HEAD_OPTIONS)
+    paths = {"detector": "d.onnx", "weights": "w", "sequences": "s", "val_sequences": "v"}
+    required = [x for k, v in paths.items() for x in ("--" + k.replace("_", "-"), v)]
+    args = parser.parse_args(required)
+    assert set(values_of(args, (*OPTIONS, *HEAD_OPTIONS)).values()) == {None}  # all from files
+    built = from_mapping(EmbeddingTrainConfig, overlay(paths, values_of(args, OPTIONS)), "t")
+    assert built == EmbeddingTrainConfig(**{k: Path(v) for k, v in paths.items()})
+    args = parser.parse_args([*required, "--pool", "2", "--model-version", "3", "--no-progress"])
+    assert (args.pool, args.model_version, args.progress) == (2, "3", False)
+    code = "import sys, strawpick.pipelines.embedding_head_cli; print('torch' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"

@@ -25,56 +25,24 @@ import csv
 import math
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
 import torch.nn.functional as F
 
-from strawpick.config import check_range, save_yaml, spec, to_mapping
+from strawpick.config import save_yaml, to_mapping
 from strawpick.datasets.mot import list_sequences, read_frame, read_mot_txt, read_seqinfo
 from strawpick.errors import InvalidInputError
 from strawpick.metrics import cmc_map
 from strawpick.models.checkpoint import EMBEDDING_HEAD, read_checkpoint_of, write_checkpoint
 from strawpick.models.descriptor import CosineSoftmax
-from strawpick.models.embedding_head import EmbeddingHead, EmbeddingHeadConfig
+from strawpick.models.embedding_head import EmbeddingHead
 from strawpick.preprocess import boxes_image_to_network
 from strawpick.runtime.detector import DetectorConfig, OnnxDetector
 from strawpick.runtime.onnx_meta import ModelMeta
-
-
-@dataclass(frozen=True)
-class EmbeddingTrainConfig:
-    """detector: the detector's ONNX file (the head is tied to it); cfg / weights: the darknet
-    files (or ``weights`` a training checkpoint) it was exported from, used once to find the
-    source tensor. classes: MOT class numbers whose boxes train the head (1: ripe)."""
-
-    detector: Path
-    weights: Path
-    sequences: Path
-    val_sequences: Path
-    cfg: str | None = None
-    out: Path = Path("runs/embedding_head")
-    head: EmbeddingHeadConfig = field(default_factory=EmbeddingHeadConfig)
-    classes: tuple[int, ...] = spec((1,), lo=0)
-    min_visibility: float = spec(0.5, lo=0.0, hi=1.0)
-    min_size: float = spec(12.0, unit="px", lo=1.0, help="smaller boxes (height) are skipped")
-    jitter: float = spec(0.05, lo=0.0, hi=1.0, help="box corner noise x box height")
-    jitters: int = spec(3, lo=0, hi=32, help="jittered copies per labelled box")
-    epochs: int = spec(40, lo=1, hi=10_000)
-    batch_size: int = spec(512, lo=8, hi=65_536)
-    lr: float = spec(1e-3, lo=1e-6, hi=1.0)
-    weight_decay: float = spec(1e-4, lo=0.0, hi=1.0)
-    kappa_init: float = spec(10.0, lo=0.01, hi=100.0)
-    gallery_frames: int = spec(15, unit="frames", lo=1)
-    query_from: int = spec(31, unit="frames", lo=1)
-    model_version: str = "0"
-    seed: int = 0
-    progress: bool = True
-
-    def __post_init__(self) -> None:
-        check_range(self)
+from strawpick.train.embedding.config import EmbeddingTrainConfig
 
 
 @dataclass
