@@ -2,7 +2,8 @@
 
 A CLI names the fields it exposes; :func:`add_options` adds one ``--field-name`` option per
 field with the field's type, its default and the help of its :func:`~strawpick.config.spec`
-(unit and default appended), and :func:`values_of` hands the parsed values back by field name::
+(unit and default appended; a default of None is not shown, the help says what None means),
+and :func:`values_of` hands the parsed values back by field name::
 
     SYNTH_OPTIONS = ("images", "seed")
     add_options(parser, SynthConfig, SYNTH_OPTIONS)        # --images N, --seed N
