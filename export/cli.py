@@ -23,6 +23,13 @@ from pathlib import Path
 from strawpick import CLASS_NAMES
 from strawpick.cli import Command
 from strawpick.errors import refuse_existing
+from strawpick.export.config import DescriptorExportConfig, DetectorExportConfig
+from strawpick.models.descriptor_config import DescriptorConfig
+from strawpick.options import add_options, values_of
+
+#: the DetectorExportConfig fields ``export onnx`` exposes (opset and model version also serve
+#: the descriptor's export)
+EXPORT_OPTIONS = ("output", "dynamic_batch", "batch_size", "opset", "resize", "model_version")
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -40,17 +47,9 @@ def configure_onnx(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--cfg", help="darknet cfg (path or bundled name) for .weights")
     parser.add_argument("--weights", help=".weights, a training checkpoint .pt, or none: random")
     parser.add_argument("--size", type=_size, help="network input WIDTHxHEIGHT (default: cfg)")
-    parser.add_argument("--output", choices=("raw", "decoded"), default="raw")
-    parser.add_argument("--dynamic-batch", action="store_true")
-    parser.add_argument("--batch", type=int, default=1, help="the static batch size")
-    parser.add_argument("--opset", type=int, default=18)
-    parser.add_argument(
-        "--resize",
-        choices=("letterbox", "resize"),
-        help="input geometry (default: as the cfg trains, [net] letter_box)",
-    )
+    add_options(parser, DetectorExportConfig, EXPORT_OPTIONS[:5], flags={"batch_size": "--batch"})
     parser.add_argument("--names", type=Path, help="class names file (default: ripe, unripe)")
-    parser.add_argument("--model-version", default="0")
+    add_options(parser, DetectorExportConfig, EXPORT_OPTIONS[5:])
     parser.add_argument("--train-config", type=Path, help="training YAML whose hash is recorded")
     parser.add_argument("--images", type=Path, help="real images for the parity check")
     parser.add_argument(
@@ -65,7 +64,7 @@ def configure_onnx(parser: argparse.ArgumentParser) -> None:
 
 
 def _export_detector(args: argparse.Namespace) -> Path:
-    from strawpick.export.onnx_export import DetectorExportConfig, config_hash
+    from strawpick.export.onnx_export import config_hash
     from strawpick.export.pipeline import export_and_verify_detector
     from strawpick.export.sources import load_detector_source
     from strawpick.models.zoo import load_names
@@ -77,13 +76,8 @@ def _export_detector(args: argparse.Namespace) -> Path:
     config = DetectorExportConfig(
         input_width=width,
         input_height=height,
-        output=args.output,
-        dynamic_batch=args.dynamic_batch,
-        batch_size=args.batch,
-        opset=args.opset,
-        resize=args.resize,
         class_names=tuple(names),
-        model_version=args.model_version,
+        **values_of(args, EXPORT_OPTIONS),
         train_config_hash=config_hash(args.train_config) or source.train_config_hash,
     )
     fp32 = args.out if args.precision == "fp32" else args.out.with_suffix(".fp32.onnx")
@@ -98,11 +92,11 @@ def _export_detector(args: argparse.Namespace) -> Path:
 
 
 def _export_descriptor(args: argparse.Namespace) -> Path:
-    from strawpick.export.onnx_export import DescriptorExportConfig, config_hash
+    from strawpick.export.onnx_export import config_hash
     from strawpick.export.pipeline import export_and_verify_descriptor
     from strawpick.export.sources import load_descriptor_source
 
-    input_hw = (args.size[1], args.size[0]) if args.size else (128, 64)
+    input_hw = (args.size[1], args.size[0]) if args.size else DescriptorConfig().input_hw
     model, train_hash, description = load_descriptor_source(args.weights, input_hw, args.seed)
     print(f"descriptor: {description}")
     height, width = model.config.input_hw

@@ -22,8 +22,8 @@ import onnx
 import torch
 
 from strawpick import __version__
+from strawpick.export.config import DEFAULT_OPSET
 from strawpick.export.onnx_export import (
-    DEFAULT_OPSET,
     ExportError,
     _torch_export_inputs,
     write_metadata,

@@ -18,49 +18,26 @@ import hashlib
 import io
 import json
 import warnings
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import onnx
 import torch
 import yaml
 from torch import nn
 
-from strawpick import CLASS_NAMES, __version__
+from strawpick import __version__
 from strawpick.atomic import atomic_file
-from strawpick.config import check_range, spec
 from strawpick.errors import StrawpickError
+from strawpick.export.config import DescriptorExportConfig, DetectorExportConfig
 from strawpick.models.darknet import Darknet
 from strawpick.models.yolo import YoloHead, decode
 from strawpick.runtime.onnx_meta import HeadMeta, ModelMeta
-
-DEFAULT_OPSET = 18
 
 
 class ExportError(StrawpickError, RuntimeError):
     """An export that cannot be produced or that failed its verification (exit status 2: the
     model, its names or its options are what to fix; nothing is written)."""
-
-
-@dataclass(frozen=True)
-class DetectorExportConfig:
-    """How to export a detector. input size None = the cfg's [net] width / height; resize None =
-    the geometry the cfg trains with (darknet's ``letter_box=1`` letterboxes, 0 resizes)."""
-
-    input_width: int | None = None
-    input_height: int | None = None
-    output: Literal["raw", "decoded"] = "raw"
-    dynamic_batch: bool = False
-    batch_size: int = spec(1, lo=1, hi=1024, help="the static batch (dynamic_batch False)")
-    opset: int = spec(DEFAULT_OPSET, lo=17, hi=23)
-    resize: Literal["letterbox", "resize"] | None = None
-    class_names: tuple[str, ...] = CLASS_NAMES
-    model_version: str = "0"
-    train_config_hash: str = ""
-
-    def __post_init__(self) -> None:
-        check_range(self)
 
 
 class DecodedDetector(nn.Module):
@@ -203,20 +180,6 @@ def export_detector(model: Darknet, path: str | Path, config: DetectorExportConf
     _torch_export(module, example, Path(path), names, config.dynamic_batch, config.opset)
     write_metadata(path, meta)
     return meta
-
-
-@dataclass(frozen=True)
-class DescriptorExportConfig:
-    """How to export the appearance descriptor (input size and normalisation are the net's)."""
-
-    dynamic_batch: bool = True
-    batch_size: int = spec(1, lo=1, hi=1024)
-    opset: int = spec(DEFAULT_OPSET, lo=17, hi=23)
-    model_version: str = "0"
-    train_config_hash: str = ""
-
-    def __post_init__(self) -> None:
-        check_range(self)
 
 
 def export_descriptor(

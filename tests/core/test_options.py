@@ -228,3 +228,21 @@ def test_train_embedding_head_options_come_from_its_configs():
     code = "import sys, strawpick.pipelines.embedding_head_cli; print('torch' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_export_onnx_options_come_from_detector_export_config():
+    import subprocess
+    import sys
+
+    from strawpick.export.cli import EXPORT_OPTIONS
+    from strawpick.export.config import DetectorExportConfig
+
+    parser = _command_parser(("export", "onnx"))
+    _option_defaults_follow(parser, DetectorExportConfig, EXPORT_OPTIONS)
+    args = parser.parse_args(["detector", "--out", "d.onnx"])
+    assert DetectorExportConfig(**values_of(args, EXPORT_OPTIONS)) == DetectorExportConfig()
+    args = parser.parse_args(["detector", "--out", "d.onnx", "--batch", "4", "--resize", "resize"])
+    assert (args.batch_size, args.resize) == (4, "resize")
+    code = "import sys, strawpick.export.cli; print('torch' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
