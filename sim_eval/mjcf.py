@@ -281,6 +281,21 @@ def _camera_and_light(scn: Scenario, cam: CameraConfig) -> list[str]:
         'specular="0.3 0.3 0.3" castshadow="false" cutoff="75" exponent="1"/>',
         f'<light name="tunnel" pos="0 0.3 1.2" dir="0 0 -1" directional="true" '
         f'diffuse="{_f(rgb * 0.35)}" specular="0 0 0" castshadow="false"/>',
+        *_sun(scn),
+    ]
+
+
+def _sun(scn: Scenario) -> list[str]:
+    """The shadow-casting sunlight of synthetic data (``LightSpec.sun_intensity``), or none."""
+    light = scn.light
+    if light.sun_intensity <= 0.0:
+        return []
+    d = np.asarray(light.sun_dir, float)
+    pos = np.array([0.0, 0.3, 0.35]) - 1.5 * d / np.linalg.norm(d)
+    sun = np.array(kelvin_to_rgb(5800.0)) * light.sun_intensity
+    return [
+        f'<light name="sun" pos="{_f(pos)}" dir="{_f(d)}" directional="true" '
+        f'diffuse="{_f(sun)}" specular="0.4 0.4 0.4" castshadow="true"/>'
     ]
 
 
@@ -311,7 +326,8 @@ def build_xml(
         'ls_iterations="8" tolerance="1e-6"><flag warmstart="enable"/></option>',
         f'<visual><global offwidth="{intr.width}" offheight="{intr.height}"/>'
         f'<headlight ambient="{amb} {amb} {amb}" diffuse="0 0 0" specular="0 0 0"/>'
-        '<quality shadowsize="0" offsamples="0"/><map znear="0.05" zfar="10"/></visual>',
+        f'<quality shadowsize="{2048 if scn.light.sun_intensity > 0 else 0}" offsamples="0"/>'
+        '<map znear="0.05" zfar="10"/></visual>',
         '<statistic extent="1" center="0 0.3 0.3"/>',
         "<asset>",
         *_berry_assets(scn),

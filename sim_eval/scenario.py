@@ -96,6 +96,10 @@ class LightSpec:
     intensity: float = 0.8
     temperature_k: float = 5500.0
     ambient: float = 0.15
+    #: Sunlight through the tunnel (synthetic data only, ``strawpick.sim_eval.domain``): a
+    #: directional light along ``sun_dir`` that casts shadows; 0 (the default) adds none.
+    sun_intensity: float = 0.0
+    sun_dir: Vec3 = (0.0, 0.3, -1.0)
 
 
 @dataclass(frozen=True)
@@ -151,6 +155,9 @@ class ScenarioConfig:
     p_hidden: float = spec(0.2, lo=0.0, hi=1.0, help="central obstacle behind the target")
     p_unripe_obstacle: float = spec(0.5, lo=0.0, hi=1.0)
     n_leaves: int = spec(4, lo=0, hi=40)
+    berry_aspect: tuple[float, float] = spec(
+        (0.75, 0.95), lo=0.3, hi=2.0, help="berry width / length, drawn uniformly"
+    )
     table_z: float = spec(0.46, unit="m", lo=0.1, hi=2.0, help="gutter bottom height")
     row_edge_y: float = spec(0.35, unit="m", lo=0.05, hi=2.0, help="gutter front edge")
     target_top_z: tuple[float, float] = spec((0.33, 0.36), unit="m", lo=0.0, hi=2.0)
@@ -210,8 +217,11 @@ def kelvin_to_rgb(kelvin: float) -> tuple[float, float, float]:
     return tuple(float(np.clip(c, 0.0, 1.0)) for c in (r, g, b))  # type: ignore[return-value]
 
 
-def _berry_looks(rng: np.random.Generator, cls: str) -> tuple[float, float, float, tuple]:
-    """(length, width, mass, rgba) for a ripe (25-40 mm, 12-25 g) or unripe (12-30 mm) berry."""
+def _berry_looks(
+    rng: np.random.Generator, cls: str, aspect: tuple[float, float] = (0.75, 0.95)
+) -> tuple[float, float, float, tuple]:
+    """(length, width, mass, rgba) for a ripe (25-40 mm, 12-25 g) or unripe (12-30 mm) berry;
+    width = length x U(aspect)."""
     if cls == "ripe":
         length = rng.uniform(0.025, 0.040)
         mass = 0.012 + (length - 0.025) / 0.015 * 0.013 * rng.uniform(0.85, 1.0)
@@ -227,7 +237,7 @@ def _berry_looks(rng: np.random.Generator, cls: str) -> tuple[float, float, floa
         t = rng.uniform(0.0, 1.0)  # green -> white
         green, white = np.array([0.40, 0.62, 0.20]), np.array([0.86, 0.86, 0.70])
         rgba = (*(green * (1 - t) + white * t).tolist(), 1.0)
-    width = length * rng.uniform(0.75, 0.95)
+    width = length * rng.uniform(*aspect)
     return float(length), float(width), float(max(mass, 0.001)), tuple(float(c) for c in rgba)
 
 
@@ -262,7 +272,7 @@ class _Draw:
         looks: tuple | None = None,
         jam: float = 0.0,
     ) -> BerrySpec | None:
-        length, width, mass, rgba = looks or _berry_looks(self.rng, cls)
+        length, width, mass, rgba = looks or _berry_looks(self.rng, cls, self.cfg.berry_aspect)
         berry = BerrySpec(
             id=len(self.berries),
             cls=cls,
@@ -298,7 +308,7 @@ def _obstacle(draw: _Draw, target: BerrySpec, layer: str) -> BerrySpec | None:
     jammed = layer == "central" and rng.random() < cfg.p_jammed
     jam = 0.0
     for _ in range(40):
-        looks = _berry_looks(rng, cls)
+        looks = _berry_looks(rng, cls, cfg.berry_aspect)
         length, width = looks[0], looks[1]
         if layer == "bottom":
             top_z = t_bottom - rng.uniform(*cfg.bottom_gap)

@@ -23,7 +23,7 @@ import shutil
 from collections.abc import Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import cv2
 import numpy as np
@@ -35,6 +35,7 @@ from strawpick.datasets import DetectionSet, Sample, write_dataset
 from strawpick.datasets.mot import MotWriter
 from strawpick.datasets.reid import IdentityWriter, identity_writer
 from strawpick.runtime.control.kinematics import inverse
+from strawpick.sim_eval import domain as dr
 from strawpick.sim_eval.camera import BerryView, SimCamera, berry_views
 from strawpick.sim_eval.rig import CameraConfig
 from strawpick.sim_eval.robot import SimArm, SimClock, SimGripper
@@ -59,9 +60,19 @@ class SynthConfig:
     masks: bool = spec(False, help="also write instance masks")
     camera_jitter: float = spec(0.015, unit="m", lo=0.0, hi=0.2)
     jpeg_quality: int = spec(95, lo=10, hi=100)
+    domain: Literal["robot", "wide"] = spec(
+        "robot",
+        help="robot: the robot's own camera and LED panel; wide: domain randomisation for "
+        "real photos (viewpoint, sun and shadows, backgrounds, berry texture, colour, blur, "
+        "noise; strawpick.sim_eval.domain)",
+    )
+    domain_off: tuple[str, ...] = spec(
+        (), help="wide-domain factors to switch off (ablations), e.g. background texture"
+    )
 
     def __post_init__(self) -> None:
         check_range(self)
+        dr.check_factors(self.domain_off)
 
 
 @dataclass(frozen=True)
@@ -73,9 +84,19 @@ class Labelled:
     views: tuple[BerryView, ...]
 
 
-def _world(rng: np.random.Generator, kind: str, seed: int, jitter: float) -> World:
-    """A randomised scene: kind, clutter, leaves, lighting (from its seed), camera pose."""
+def _world(
+    rng: np.random.Generator,
+    kind: str,
+    seed: int,
+    jitter: float,
+    draw: dr.Draw | None = None,
+    drng: np.random.Generator | None = None,
+) -> World:
+    """A randomised scene: kind, clutter, leaves, lighting (from its seed), camera pose; with a
+    wide-domain ``draw`` (and its own random stream ``drng``), the scene-level factors too."""
     cfg = ScenarioConfig(n_background=int(rng.integers(2, 9)), n_leaves=int(rng.integers(2, 9)))
+    if draw is not None and drng is not None:
+        cfg = dr.scenario_config(draw, drng, cfg)
     scn = generate(kind, seed, cfg)
     cam = CameraConfig()
     cam = replace(
@@ -83,6 +104,8 @@ def _world(rng: np.random.Generator, kind: str, seed: int, jitter: float) -> Wor
         position=tuple(np.add(cam.position, rng.normal(0, jitter, 3)).tolist()),
         look_at=tuple(np.add(cam.look_at, rng.normal(0, jitter, 3)).tolist()),
     )
+    if draw is not None and drng is not None:
+        scn, cam = dr.lighting(draw, drng, scn), dr.camera(draw, drng, cam)
     world = World(scn, WorldConfig(camera=cam, settle_s=0.6))
     for b in world.berry_ids:  # every berry starts swinging a little
         dof = world._free_dof[b]
@@ -147,6 +170,18 @@ def _scenes(cfg: SynthConfig) -> Iterator[tuple[int, np.random.Generator, str]]:
         yield scene, rng, KINDS[scene % len(KINDS)]
 
 
+def _randomise(
+    draw: dr.Draw, drng: np.random.Generator, world: World, frame: Labelled
+) -> tuple[Labelled, int | None]:
+    """The wide domain's image-space factors on one labelled frame (boxes unchanged)."""
+    model = world.model
+    names = {model.geom(i).name: i for i in range(model.ngeom)}
+    surroundings = {names[n] for n in dr.SURROUNDINGS if n in names}
+    fruits = [names[f"berry{b}_fruit"] for b in world.berry_ids]
+    color, quality = dr.apply(draw, drng, frame.color, frame.segmentation, surroundings, fruits)
+    return replace(frame, color=color), quality
+
+
 def write_detection(
     cfg: SynthConfig, out: Path, writer: IdentityWriter | None, progress: bool = True
 ) -> DetectionSet:
@@ -154,14 +189,21 @@ def write_detection(
     staging = out / ".staging"
     samples: list[Sample] = []
     bar = tqdm(total=cfg.images, desc="synth images", unit="img", disable=not progress)
+    wide = dr.Draw(cfg.domain, frozenset(cfg.domain_off)) if cfg.domain == "wide" else None
     for scene, rng, kind in _scenes(cfg):
-        world = _world(rng, kind, cfg.seed * 100_003 + scene, cfg.camera_jitter)
+        # the wide domain draws from its own stream, so that the robot-domain draws (scenes,
+        # camera jitter, motions) are the same in both domains
+        drng = np.random.default_rng([cfg.seed, 3, scene])
+        world = _world(rng, kind, cfg.seed * 100_003 + scene, cfg.camera_jitter, wide, drng)
         camera = SimCamera(world, rng)
         for f in range(min(cfg.frames_per_scene, cfg.images - len(samples))):
             world.run(float(rng.uniform(0.1, 0.5)))
             frame = render_labelled(world, camera)
+            quality = None
+            if wide is not None:
+                frame, quality = _randomise(wide, drng, world, frame)
             image = f"images/{scene:05d}_{f:02d}.jpg"
-            _write_image(staging / image, frame.color, cfg.jpeg_quality)
+            _write_image(staging / image, frame.color, quality or cfg.jpeg_quality)
             if cfg.masks:
                 mask = out / "masks" / f"{scene:05d}_{f:02d}.png"
                 mask.parent.mkdir(parents=True, exist_ok=True)

@@ -19,6 +19,8 @@ OPTIONS = (
     "visibility_threshold",
     "reid",
     "masks",
+    "domain",
+    "domain_off",
 )
 
 
