@@ -58,6 +58,40 @@ def iou_wh(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return inter / union
 
 
+def unowned_anchors(
+    sizes: np.ndarray, anchors: np.ndarray, masks: list[tuple[int, ...]]
+) -> list[tuple[int, float]]:
+    """Anchors that no [yolo] layer's ``mask`` holds, each with the fraction of the boxes
+    ``sizes`` ((N, 2) network pixels) whose best anchor it is.
+
+    darknet makes a truth the responsibility of its best anchor over *all* anchors, and of no
+    prediction when that anchor is in no layer's mask (unless ``iou_thresh`` adds others), so
+    those boxes train nothing. darknet's yolov4-tiny.cfg leaves its smallest anchor out
+    (``mask = 1,2,3`` and ``3,4,5``): at a small network size small objects fall there.
+    """
+    owned = {a for m in masks for a in m}
+    if not len(sizes):
+        return []
+    best = np.argmax(iou_wh(sizes, anchors), axis=1)
+    return [(a, float(np.mean(best == a))) for a in range(len(anchors)) if a not in owned]
+
+
+def unowned_warning(sizes: np.ndarray, anchors: np.ndarray, masks: list[tuple[int, ...]]) -> str:
+    """One line naming the unowned anchors that own at least 1% of the boxes, or ''."""
+    lost = [(a, f) for a, f in unowned_anchors(sizes, anchors, masks) if f >= 0.01]
+    if not lost:
+        return ""
+    parts = ", ".join(
+        f"anchor {a} ({anchors[a][0]:.0f}x{anchors[a][1]:.0f}) is the best anchor of "
+        f"{100 * f:.1f}% of the boxes"
+        for a, f in lost
+    )
+    return (
+        f"{parts} but is in no [yolo] mask, so those boxes train no prediction; recompute the "
+        "anchors for this size (strawpick data anchors) or put the anchor in a mask"
+    )
+
+
 def kmeans_iou(
     sizes: np.ndarray, k: int, rng: np.random.Generator, max_iter: int = 1000
 ) -> tuple[np.ndarray, int]:

@@ -239,7 +239,13 @@ def _anchors_configure(p: argparse.ArgumentParser) -> None:
 def _anchors_run(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from strawpick.datasets.anchors import box_sizes, calc_anchors, iou_wh, write_cfg_anchors
+    from strawpick.datasets.anchors import (
+        box_sizes,
+        calc_anchors,
+        iou_wh,
+        unowned_warning,
+        write_cfg_anchors,
+    )
     from strawpick.models.cfg import load_cfg
     from strawpick.models.zoo import resolve_cfg
 
@@ -266,6 +272,11 @@ def _anchors_run(args: argparse.Namespace) -> int:
         "(a model trained with them, such as the shipped one, needs them: keep them when "
         "fine-tuning it)"
     )
+    masks = [tuple(y.mask) for y in cfg.yolo_layers]
+    for which, anchors in (("the cfg's", current), ("the new", result.anchors)):
+        warning = unowned_warning(sizes, anchors, masks) if len(anchors) == len(current) else ""
+        if warning:
+            print(f"warning: with {which} anchors and masks, {warning}")
     if args.out is not None:
         print(f"wrote {write_cfg_anchors(cfg_file, args.out, result, width)}")
     return 0

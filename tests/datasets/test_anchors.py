@@ -16,6 +16,8 @@ from strawpick.datasets.anchors import (
     iou_wh,
     kmeans_iou,
     rewrite_cfg_anchors,
+    unowned_anchors,
+    unowned_warning,
     write_cfg_anchors,
 )
 from strawpick.models.cfg import parse_cfg
@@ -120,3 +122,37 @@ def test_cli_anchors_writes_a_cfg(make_set, tmp_path, capsys):
     )
     assert own == pytest.approx(100 * np.mean(np.max(iou_wh(sizes, anchors), axis=1)), abs=0.01)
     assert new >= own - 1e-6  # k-means on these boxes fits them at least as well
+
+
+TINY_ANCHORS = np.array([[10, 14], [23, 27], [37, 58], [81, 82], [135, 169], [344, 319]], float)
+TINY_MASKS = [(3, 4, 5), (1, 2, 3)]  # darknet's yolov4-tiny.cfg: anchor 0 in no mask
+
+
+def test_unowned_anchor_counts_the_boxes_that_train_nothing():
+    # small unripe berries at a 256 network: 10 x 20 px -> best anchor 0 (IoU 0.70 vs 0.36)
+    sizes = np.array([[10.0, 20.0]] * 3 + [[20.0, 30.0]])
+    lost = unowned_anchors(sizes, TINY_ANCHORS, TINY_MASKS)
+    assert lost == [(0, 0.75)]
+    line = unowned_warning(sizes, TINY_ANCHORS, TINY_MASKS)
+    assert "anchor 0 (10x14)" in line and "75.0% of the boxes" in line and "no [yolo] mask" in line
+    assert unowned_warning(sizes, TINY_ANCHORS, [(3, 4, 5), (0, 1, 2)]) == ""
+    assert unowned_warning(sizes[3:], TINY_ANCHORS, TINY_MASKS) == ""  # nobody's best: silent
+
+
+def _tiny_with_masks(second: str) -> str:
+    text = cfg_path("yolov4-tiny-strawberry").read_text()
+    text = re.sub(r"anchors = .*", "anchors = 10,14, 23,27, 37,58, 81,82, 135,169, 344,319", text)
+    masks = [m.start() for m in re.finditer(r"mask = .*", text)]
+    end = text.index("\n", masks[1])
+    return text[: masks[1]] + f"mask = {second}" + text[end:]
+
+
+def test_trainer_warns_of_unowned_anchors_before_training():
+    from strawpick.train.detector.trainer import _anchor_warnings
+
+    small = np.array([[0.0, 0.0, 25.0, 38.0]])  # 10 x 20 px at 256 from 640 x 480
+    ds = DetectionSet(Path("/d"), ("ripe",), (Sample("a.jpg", 640, 480, small, np.zeros(1)),))
+    (line,) = _anchor_warnings(parse_cfg(_tiny_with_masks("1,2,3")), ds, (256, 256))
+    assert line.startswith("at 256x256, anchor 0 (10x14)") and "100.0% of the boxes" in line
+    assert _anchor_warnings(parse_cfg(_tiny_with_masks("0,1,2")), ds, (256, 256)) == []
+    assert _anchor_warnings(parse_cfg(_tiny_with_masks("1,2,3")), ds, (416, 416)) == []

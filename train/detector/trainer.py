@@ -24,13 +24,16 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, cast
 
+import numpy as np
 import torch
 from torch import nn
 from torch.nn.parallel import DistributedDataParallel
 
 from strawpick.atomic import remove_stale_partials
 from strawpick.config import ConfigError, save_yaml, to_mapping
+from strawpick.datasets.anchors import box_sizes, unowned_warning
 from strawpick.datasets.torch_dataset import DetectionTorchDataset
+from strawpick.datasets.types import DetectionSet
 from strawpick.errors import Interrupted
 from strawpick.models.cfg import DarknetCfg
 from strawpick.models.checkpoint import (
@@ -166,6 +169,7 @@ def setup(config: TrainConfig) -> Run:
     warnings = schedule_warnings(
         schedule, max_steps, spec.batch, spec.subdivisions, spec.n_images, cfg.net.batch
     )
+    warnings += _anchor_warnings(cfg, train_ds, net_wh)
     if config.bn_momentum is not None:
         for m in model.modules():
             if isinstance(m, nn.BatchNorm2d):
@@ -206,6 +210,17 @@ def setup(config: TrainConfig) -> Run:
         save_yaml(_resolved(run), out / "resolved.yaml")
         run.log = RunLog(out, max_steps, run.step, config.tensorboard, config.progress)
     return run
+
+
+def _anchor_warnings(cfg: DarknetCfg, train_ds: DetectionSet, net_wh: tuple[int, int]) -> list[str]:
+    """A warning when many training boxes have a best anchor that no [yolo] layer owns."""
+    heads = [y for y in cfg.yolo_layers if y.iou_thresh >= 1.0]
+    if not heads or len(heads) != len(cfg.yolo_layers):
+        return []  # iou_thresh < 1 gives such truths to other anchors too
+    anchors = np.asarray(cfg.yolo_layers[0].anchors, float)
+    sizes = box_sizes(train_ds, *net_wh)
+    line = unowned_warning(sizes, anchors, [tuple(y.mask) for y in cfg.yolo_layers])
+    return [f"at {net_wh[0]}x{net_wh[1]}, {line}"] if line else []
 
 
 def _resolved(run: Run) -> dict[str, Any]:
