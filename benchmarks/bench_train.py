@@ -9,6 +9,10 @@
    beside the 416 step rate; goal: loader >= 2 x step rate.
 
     OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_train.py [--steps 5] [--minibatch 4]
+        [--variants [--rounds 2]]
+
+3. With ``--variants``: channels-last memory format and CPU bfloat16 autocast (the loss in fp32),
+   alone and together, against fp32 NCHW at 256 and 416, as ratios from interleaved runs.
 
 The two are measured one after the other, each alone on the machine's cores (on a 2-core
 machine the loader workers and the training thread would otherwise share them).
@@ -49,25 +53,52 @@ def synthetic_targets(rng: np.random.Generator, batch: int, boxes: int) -> torch
     return torch.tensor(np.concatenate(rows), dtype=torch.float32)
 
 
-def step_rate(size: int, minibatch: int, steps: int, warmup: int = 2) -> float:
-    """Training images per second of yolov4-tiny-strawberry at ``size`` x ``size``."""
+#: The CPU variants of a training step measured beside the baseline (fp32, NCHW).
+VARIANTS = ("fp32", "channels-last", "bf16", "channels-last+bf16")
+
+
+def step_rate(
+    size: int, minibatch: int, steps: int, warmup: int = 2, variant: str = "fp32"
+) -> float:
+    """Training images per second of yolov4-tiny-strawberry at ``size`` x ``size``.
+
+    ``variant``: ``channels-last`` (model and input in NHWC memory format), ``bf16`` (CPU
+    autocast to bfloat16 for the network; the darknet loss stays fp32), or both."""
     torch.manual_seed(0)
     model = Darknet(load_cfg(CFG)).train()
+    last = "channels-last" in variant
+    if last:
+        model = model.to(memory_format=torch.channels_last)
     loss_fn = YoloLoss(model.heads)
     opt = make_optimizer(model, 0.949, 0.0005)
     set_lr(opt, 1e-4)
     rng = np.random.default_rng(0)
     x = torch.rand(minibatch, 3, size, size)
+    if last:
+        x = x.contiguous(memory_format=torch.channels_last)
     targets = synthetic_targets(rng, minibatch, 25)
+    bf16 = torch.autocast("cpu", dtype=torch.bfloat16, enabled="bf16" in variant)
     t0 = 0.0
     for k in range(warmup + steps):
         if k == warmup:
             t0 = time.perf_counter()
         opt.zero_grad()
-        loss = loss_fn(model(x), targets, (size, size))
+        with bf16:
+            out = model(x)
+        loss = loss_fn([o.float() for o in out], targets, (size, size))
         (loss.total / minibatch).backward()
         opt.step()
     return steps * minibatch / (time.perf_counter() - t0)
+
+
+def variant_rates(size: int, minibatch: int, steps: int, rounds: int) -> dict[str, float]:
+    """Each variant's best rate over ``rounds`` interleaved runs (the host's load changes
+    slowly; interleaving and taking the best makes the ratios comparable)."""
+    best = dict.fromkeys(VARIANTS, 0.0)
+    for _ in range(rounds):
+        for v in VARIANTS:
+            best[v] = max(best[v], step_rate(size, minibatch, steps, variant=v))
+    return best
 
 
 def write_field_images(root: Path, n: int, rng: np.random.Generator) -> DetectionSet:
@@ -124,8 +155,18 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=5)
     parser.add_argument("--minibatch", type=int, default=4)
     parser.add_argument("--images", type=int, default=24)
+    parser.add_argument(
+        "--variants", action="store_true", help="also channels-last and bf16 at 256 and 416"
+    )
+    parser.add_argument("--rounds", type=int, default=2, help="interleaved rounds of variants")
     args = parser.parse_args()
     torch.set_num_threads(max(1, torch.get_num_threads()))
+    if args.variants:
+        print(f"CPU training variants, best of {args.rounds} interleaved rounds:")
+        for size in (256, 416):
+            rates_v = variant_rates(size, args.minibatch, args.steps, args.rounds)
+            for v, r in rates_v.items():
+                print(f"  {size} x {size} {v:20s} {r:6.2f} images/s   {r / rates_v['fp32']:.2f}x")
     rates = {s: step_rate(s, args.minibatch, args.steps) for s in (416, 320)}
     print(
         f"training step rate, yolov4-tiny-strawberry, mini-batch {args.minibatch}, "

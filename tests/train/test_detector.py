@@ -205,3 +205,23 @@ def test_the_shipped_model_by_name_whole_or_its_first_29_layers(tmp_path: Path) 
     assert torch.equal(backbone.state_dict()[conv], whole.state_dict()[conv])
     with pytest.raises(FileNotFoundError, match="shipped: yolov4-tiny-strawberry.weights"):
         load_start_weights(backbone, replace(config, weights=Path("nope.weights")))
+
+
+def test_cpu_bf16_and_channels_last_follow_the_fp32_trajectory(
+    tmp_path: Path, synthetic: Path, config: Callable
+) -> None:
+    """bfloat16 autocast (loss in fp32) and NHWC train the same network: the first step's loss
+    within 2% of fp32's, the run's losses close, the saved weights fp32."""
+    runs = {}
+    for name, kw in (("fp32", {}), ("bf16", {"cpu_bf16": True, "channels_last": True})):
+        (tmp_path / name).mkdir()
+        cfg = config(tmp_path / name, synthetic, max_batches=6, eval_at_end=False, **kw)
+        result = train_detector(cfg)
+        runs[name] = [float(r["loss"]) for r in csv.DictReader((result.out / "log.csv").open())]
+        state = torch.load(result.out / "last.pt", weights_only=True)
+        weights = state.get("model", state)
+        assert all(t.dtype == torch.float32 for t in weights.values() if t.is_floating_point())
+    fp32, bf16 = runs["fp32"], runs["bf16"]
+    assert len(fp32) == len(bf16) == 6
+    assert abs(bf16[0] - fp32[0]) <= 0.02 * fp32[0]
+    assert max(abs(a - b) / a for a, b in zip(fp32, bf16, strict=True)) < 0.15

@@ -53,6 +53,11 @@ class TrainConfig:
     ema: bool = True
     ema_decay: float = spec(0.9999, lo=0.0, hi=0.999999)
     amp: bool = True  # mixed precision, CUDA only
+    #: bfloat16 autocast of the network on the CPU (weights, optimiser and the darknet loss stay
+    #: fp32): about 2x the step rate on CPUs with AVX-512 BF16 (benchmarks/bench_train.py
+    #: --variants); off by default, so a run's numbers stay those of fp32 unless asked
+    cpu_bf16: bool = False
+    channels_last: bool = False  # NHWC memory format for the network and its input
     bn_momentum: float | None = spec(None, lo=0.0, hi=1.0, help="None: darknet's 0.01")
     scale_cls: bool = False  # scale class deltas by cls_normalizer (darknet does not)
     workers: int = spec(2, lo=0, hi=64, help="data loader worker processes")

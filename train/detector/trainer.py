@@ -175,6 +175,8 @@ def setup(config: TrainConfig) -> Run:
             if isinstance(m, nn.BatchNorm2d):
                 m.momentum = config.bn_momentum
     model.to(info.device)
+    if config.channels_last:
+        model.to(memory_format=torch.channels_last)
     out = resolve_out(config.out)  # created only once every input has been checked
     ddp = info.world > 1
     net: nn.Module = DistributedDataParallel(model) if ddp else model
@@ -254,8 +256,14 @@ def train_step(run: Run, minibatches: list[tuple[torch.Tensor, torch.Tensor]]) -
         with sync:
             images = images.to(run.info.device, non_blocking=True)
             net_wh = (images.shape[3], images.shape[2])
-            with torch.autocast(run.info.device.type, torch.float16, enabled=run.amp):
+            if run.config.channels_last:
+                images = images.contiguous(memory_format=torch.channels_last)
+            bf16 = run.config.cpu_bf16 and run.info.device.type == "cpu"
+            dtype = torch.bfloat16 if bf16 else torch.float16
+            with torch.autocast(run.info.device.type, dtype, enabled=run.amp or bf16):
                 outputs = run.net(images)
+            if bf16:  # the darknet loss (and its deltas) in fp32
+                outputs = [o.float() for o in outputs]
             loss = run.loss_fn(outputs, targets.to(run.info.device), net_wh)
             run.scaler.scale(loss.total * scale).backward()
         parts = torch.stack([loss.box, loss.obj, loss.cls, loss.darknet_cost])
