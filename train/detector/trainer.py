@@ -24,13 +24,16 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, cast
 
+import numpy as np
 import torch
 from torch import nn
 from torch.nn.parallel import DistributedDataParallel
 
 from strawpick.atomic import remove_stale_partials
 from strawpick.config import ConfigError, save_yaml, to_mapping
+from strawpick.datasets.anchors import box_sizes, unowned_warning
 from strawpick.datasets.torch_dataset import DetectionTorchDataset
+from strawpick.datasets.types import DetectionSet
 from strawpick.errors import Interrupted
 from strawpick.models.cfg import DarknetCfg
 from strawpick.models.checkpoint import (
@@ -166,11 +169,14 @@ def setup(config: TrainConfig) -> Run:
     warnings = schedule_warnings(
         schedule, max_steps, spec.batch, spec.subdivisions, spec.n_images, cfg.net.batch
     )
+    warnings += _anchor_warnings(cfg, train_ds, net_wh)
     if config.bn_momentum is not None:
         for m in model.modules():
             if isinstance(m, nn.BatchNorm2d):
                 m.momentum = config.bn_momentum
     model.to(info.device)
+    if config.channels_last:
+        model.to(memory_format=torch.channels_last)
     out = resolve_out(config.out)  # created only once every input has been checked
     ddp = info.world > 1
     net: nn.Module = DistributedDataParallel(model) if ddp else model
@@ -208,6 +214,17 @@ def setup(config: TrainConfig) -> Run:
     return run
 
 
+def _anchor_warnings(cfg: DarknetCfg, train_ds: DetectionSet, net_wh: tuple[int, int]) -> list[str]:
+    """A warning when many training boxes have a best anchor that no [yolo] layer owns."""
+    heads = [y for y in cfg.yolo_layers if y.iou_thresh >= 1.0]
+    if not heads or len(heads) != len(cfg.yolo_layers):
+        return []  # iou_thresh < 1 gives such truths to other anchors too
+    anchors = np.asarray(cfg.yolo_layers[0].anchors, float)
+    sizes = box_sizes(train_ds, *net_wh)
+    line = unowned_warning(sizes, anchors, [tuple(y.mask) for y in cfg.yolo_layers])
+    return [f"at {net_wh[0]}x{net_wh[1]}, {line}"] if line else []
+
+
 def _resolved(run: Run) -> dict[str, Any]:
     return {
         "net_wh": list(run.net_wh),
@@ -239,8 +256,14 @@ def train_step(run: Run, minibatches: list[tuple[torch.Tensor, torch.Tensor]]) -
         with sync:
             images = images.to(run.info.device, non_blocking=True)
             net_wh = (images.shape[3], images.shape[2])
-            with torch.autocast(run.info.device.type, torch.float16, enabled=run.amp):
+            if run.config.channels_last:
+                images = images.contiguous(memory_format=torch.channels_last)
+            bf16 = run.config.cpu_bf16 and run.info.device.type == "cpu"
+            dtype = torch.bfloat16 if bf16 else torch.float16
+            with torch.autocast(run.info.device.type, dtype, enabled=run.amp or bf16):
                 outputs = run.net(images)
+            if bf16:  # the darknet loss (and its deltas) in fp32
+                outputs = [o.float() for o in outputs]
             loss = run.loss_fn(outputs, targets.to(run.info.device), net_wh)
             run.scaler.scale(loss.total * scale).backward()
         parts = torch.stack([loss.box, loss.obj, loss.cls, loss.darknet_cost])
