@@ -43,7 +43,11 @@ class SimClock:
 
 
 class SimArm:
-    """The SCARA arm in the simulator (implements :class:`strawpick.runtime.hardware.Arm`)."""
+    """The SCARA arm in the simulator (implements :class:`strawpick.runtime.hardware.Arm`).
+
+    The reference generator runs every physics step on plain floats (three axes are cheaper
+    than numpy calls) and only while a command is in progress: at rest on its reference it
+    returns at once and the servos hold the last command."""
 
     def __init__(self, world: World) -> None:
         self.world = world
@@ -51,14 +55,17 @@ class SimArm:
         m = world.model
         kp = m.actuator_gainprm[world.arm_act, 0]
         kv = -m.actuator_biasprm[world.arm_act, 2]
-        self._feed_forward = kv / kp
-        self._ref = world.arm_q()
-        self._vref = np.zeros(3)
-        self._goal: np.ndarray | None = None
-        self._vcmd = np.zeros(3)
-        self._vmax = self.cfg.speed.copy()
-        self._amax = np.array(self.cfg.max_accel, dtype=np.float64)
+        self._feed_forward: list[float] = (kv / kp).tolist()
+        self._ref: list[float] = world.arm_q().tolist()
+        self._vref = [0.0, 0.0, 0.0]
+        self._goal: list[float] | None = None
+        self._vcmd = [0.0, 0.0, 0.0]
+        self._vmax: list[float] = self.cfg.speed.tolist()
+        self._amax: list[float] = np.array(self.cfg.max_accel, dtype=np.float64).tolist()
         self._lo, self._hi = self.cfg.lower.tolist(), self.cfg.upper.tolist()
+        self._active = True  # a command may be in progress: _control checks whether it is
+        self._ctrl = world.data.ctrl
+        self._act: list[int] = world.arm_act.tolist()
         world.hooks.append(self._control)
 
     def joints(self) -> JointState:
@@ -72,8 +79,10 @@ class SimArm:
         if not np.all(np.isfinite(qd)):
             raise ValueError(f"SimArm.command_velocity: non-finite velocity {qd.tolist()}")
         self._goal = None
-        self._vmax = self.cfg.speed.copy()
-        self._vcmd = np.clip(qd, -self._vmax, self._vmax)
+        vmax = self.cfg.speed.copy()
+        self._vmax = vmax.tolist()
+        self._vcmd = np.clip(qd, -vmax, vmax).tolist()
+        self._active = True
 
     def move_joints(self, q: np.ndarray, speed_scale: float = 1.0) -> None:
         q = np.asarray(q, dtype=np.float64).reshape(3)
@@ -86,13 +95,14 @@ class SimArm:
             raise ValueError(
                 f"SimArm.move_joints: speed_scale must be in (0, 1], got {speed_scale}"
             )
-        self._goal = np.clip(q, self.cfg.lower, self.cfg.upper)
-        self._vmax = self.cfg.speed * speed_scale
-        self._vcmd = np.zeros(3)
+        self._goal = np.clip(q, self.cfg.lower, self.cfg.upper).tolist()
+        self._vmax = (self.cfg.speed * speed_scale).tolist()
+        self._vcmd = [0.0, 0.0, 0.0]
+        self._active = True
 
     def is_moving(self) -> bool:
         qd = self.world.data.qvel[self.world.arm_dof]
-        if np.any(np.abs(self._vref) > 0) or np.any(np.abs(qd) > VELOCITY_TOL):
+        if any(self._vref) or np.any(np.abs(qd) > VELOCITY_TOL):
             return True
         if self._goal is not None:
             return bool(np.any(np.abs(self.world.arm_q() - self._goal) > POSITION_TOL * 10))
@@ -101,19 +111,20 @@ class SimArm:
     def stop(self) -> None:
         """Decelerate every axis to rest at the acceleration limit and hold there."""
         self._goal = None
-        self._vcmd = np.zeros(3)
+        self._vcmd = [0.0, 0.0, 0.0]
+        self._active = True
 
     def _control(self, world: World) -> None:
-        if not self._vref.any() and (
-            (self._goal is None and not self._vcmd.any())
-            or (self._goal is not None and np.array_equal(self._ref, self._goal))
-        ):
-            return  # at rest on the reference: the servo holds the last command
-        dt, lo, hi = world.timestep, self._lo, self._hi
-        ref, vref = self._ref.tolist(), self._vref.tolist()
-        goal = None if self._goal is None else self._goal.tolist()
-        vcmd, vmax, amax = self._vcmd.tolist(), self._vmax.tolist(), self._amax.tolist()
-        for i in range(3):  # plain floats: three axes are cheaper than numpy calls per step
+        if not self._active:
+            return
+        ref, vref, goal, vcmd = self._ref, self._vref, self._goal, self._vcmd
+        held = not any(vcmd) if goal is None else ref == goal
+        if held and not any(vref):
+            self._active = False  # at rest on the reference: the servo holds the last command
+            return
+        dt, lo, hi, vmax, amax = world.timestep, self._lo, self._hi, self._vmax, self._amax
+        ctrl, act, ff = self._ctrl, self._act, self._feed_forward
+        for i in range(3):
             ref[i], vref[i] = _axis_step(
                 ref[i],
                 vref[i],
@@ -125,9 +136,7 @@ class SimArm:
                 lo[i],
                 hi[i],
             )
-        self._ref[:] = ref
-        self._vref[:] = vref
-        world.data.ctrl[world.arm_act] = self._ref + self._feed_forward * self._vref
+            ctrl[act[i]] = ref[i] + ff[i] * vref[i]
 
 
 def _axis_step(
@@ -169,6 +178,9 @@ class SimGripper:
         self._cmd = float(world.data.ctrl[world.finger_act[0]])
         self._rate = (g.tilt(g.closed_radius) - g.tilt(g.wide_radius)) / g.close_time
         self._closing_from: float | None = None
+        act = world.finger_act
+        consecutive = bool(np.all(np.diff(act) == 1))
+        self._act: slice | np.ndarray = slice(int(act[0]), int(act[-1]) + 1) if consecutive else act
         world.hooks.append(self._control)
 
     def open(self, wide: bool = False) -> None:
@@ -199,8 +211,8 @@ class SimGripper:
         if self._cmd == self._target and self._closing_from is None:
             return
         step = self._rate * world.timestep
-        self._cmd += float(np.clip(self._target - self._cmd, -step, step))
-        world.data.ctrl[world.finger_act] = self._cmd
+        self._cmd += min(max(self._target - self._cmd, -step), step)
+        world.data.ctrl[self._act] = self._cmd
         if self._closing_from is not None:
             self._cut(world)
 

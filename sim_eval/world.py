@@ -8,6 +8,7 @@ platform). Ground truth is read from the simulator, never from the robot's belie
 
 from __future__ import annotations
 
+import bisect
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -90,7 +91,33 @@ class World:
         self._gripper_geoms = {
             g for g in range(m.ngeom) if self._is_gripper_body(int(m.geom_bodyid[g]))
         }
+        self._ped_capsule = {b: m.geom(f"ped{b}_0").id for b in self.berry_ids}
+        self._init_step_buffers()
         self.reset()
+
+    def _init_step_buffers(self) -> None:
+        """Views into ``data`` and scratch arrays that the per-step work writes in place (a
+        numpy call that allocates costs as much as the arithmetic it does), and the wind's
+        gusts as the rows they push and the times at which the set of blowing gusts changes."""
+        d, n = self.data, len(self.berry_ids)
+        self._xpos = d.xpos
+        self._calyx_vel = d.qvel[self._swing_dofs].reshape(n, 6)[:, :3]
+        self._calyx_frc = d.qfrc_applied[self._swing_dofs].reshape(n, 6)[:, :3]
+        self._node_prev = np.zeros((n, 3))
+        self._node_now = np.zeros((n, 3))
+        self._swing_c_now = -self._swing_c
+        self._swing_c_col = self._swing_c_now[:, None]
+        dist = self.scenario.disturbances
+        bodies = sorted({self._body[berry] for _, berry, _, _ in dist.wind})
+        self._wind_rows = np.array(bodies, dtype=np.int64)
+        self._wind_row = {body: i for i, body in enumerate(bodies)}
+        self._wind_force = np.zeros((len(bodies), 3))
+        self._wind_bounds = sorted(
+            {start for start, _, _, _ in dist.wind}
+            | {start + duration for start, _, _, duration in dist.wind}
+        )
+        self._wind_span = (np.inf, -np.inf)  # [lo, hi): no time yet
+        self._shake_omega = 2 * np.pi * dist.shake_hz
 
     def _set_plant_dynamics(self) -> None:
         """Rest angles and damping of every stem and pedicel hinge from the built model's
@@ -176,16 +203,18 @@ class World:
         mujoco.mj_resetData(m, d)
         for name, values in self._plant0.items():  # undo what cut() changed in the model
             getattr(m, name)[:] = values
-        self._swing_c_now = -self._swing_c.copy()
+        self._swing_c_now[:] = -self._swing_c  # in place: _swing_c_col views it
+        self._wind_span = (np.inf, -np.inf)
         d.qpos[self.arm_qpos] = self.cfg.home_q
         d.ctrl[self.arm_act] = self.cfg.home_q
         closed = self.cfg.gripper.tilt(self.cfg.gripper.closed_radius)
         d.qpos[self.finger_qpos] = closed
         d.ctrl[self.finger_act] = closed
         mujoco.mj_forward(m, d)
-        self._node_prev = d.xpos[self._swing_node].copy()
+        np.take(d.xpos, self._swing_node, axis=0, out=self._node_prev, mode="clip")
+        k = -1.0 / self.timestep
         for _ in range(int(round(self.cfg.settle_s / self.timestep))):
-            self._damp_swings()
+            self._damp_swings(k)
             mujoco.mj_step(m, d)
         d.time = 0.0
         for b in self.scenario.berries:
@@ -195,40 +224,61 @@ class World:
 
     def step(self, n: int = 1) -> None:
         """Advance ``n`` physics steps, running controllers and disturbances before each."""
+        m, d, hooks, mj_step = self.model, self.data, self.hooks, mujoco.mj_step
+        damp, disturb = self._damp_swings, self._disturb if self._disturbed else None
+        k = -1.0 / self.timestep
         for _ in range(n):
-            for hook in self.hooks:
+            for hook in hooks:
                 hook(self)
-            if self._disturbed:
-                self._disturb()
-            self._damp_swings()
-            mujoco.mj_step(self.model, self.data)
+            if disturb is not None:
+                disturb()
+            damp(k)
+            mj_step(m, d)
 
     def run(self, seconds: float) -> None:
         self.step(max(0, int(round(seconds / self.timestep))))
 
-    def _damp_swings(self) -> None:
+    def _damp_swings(self, k: float) -> None:
         """A force -c / l^2 (v_calyx - v_node) on every attached berry's calyx (a cut berry's
         c is 0): the hinge damping c of its swing about the node, applied where the berry's
         mass is (a torque on the fruit alone would act on its tiny inertia about its own
-        centre). The node's velocity is its last step's; the reaction on the node is left out
-        (the node's damping is its stem's joints')."""
-        d, dofs, n = self.data, self._swing_dofs, len(self.berry_ids)
-        node = d.xpos[self._swing_node]
-        rel = np.subtract(node, self._node_prev, out=self._node_prev)
-        rel *= -1.0 / self.timestep
-        rel += d.qvel[dofs].reshape(n, 6)[:, :3]  # calyx velocity relative to the node
-        np.multiply(self._swing_c_now[:, None], rel, out=d.qfrc_applied[dofs].reshape(n, 6)[:, :3])
-        self._node_prev = node
+        centre). The node's velocity is its last step's, (x_now - x_prev) / dt with
+        ``k`` = -1 / dt; the reaction on the node is left out (the node's damping is its stem's
+        joints'). Every operation writes into a buffer or a view of ``data``."""
+        now, rel = self._node_now, self._node_prev
+        np.take(self._xpos, self._swing_node, axis=0, out=now, mode="clip")
+        np.subtract(now, rel, out=rel)
+        rel *= k
+        rel += self._calyx_vel  # calyx velocity relative to the node
+        np.multiply(self._swing_c_col, rel, out=self._calyx_frc)
+        self._node_prev, self._node_now = now, rel
 
     def _disturb(self) -> None:
+        """The wind's forces on the berries it blows on (the gusts blowing now, summed in their
+        order; recomputed only when ``time`` leaves the span over which that set holds) and the
+        platform's shake."""
         dist, d, t = self.scenario.disturbances, self.data, self.time
-        for _, berry, _, _ in dist.wind:
-            d.xfrc_applied[self._body[berry], :3] = 0.0
-        for start, berry, force, duration in dist.wind:
-            if start <= t < start + duration:
-                d.xfrc_applied[self._body[berry], :3] += force
+        if dist.wind:
+            lo, hi = self._wind_span
+            if not lo <= t < hi:
+                self._wind_blowing(t)
+            d.xfrc_applied[self._wind_rows, :3] = self._wind_force
         if dist.shake_amplitude > 0:
-            d.mocap_pos[0, 0] = dist.shake_amplitude * np.sin(2 * np.pi * dist.shake_hz * t)
+            d.mocap_pos[0, 0] = dist.shake_amplitude * np.sin(self._shake_omega * t)
+
+    def _wind_blowing(self, t: float) -> None:
+        """The summed force of the gusts blowing at ``t`` on each pushed berry, and the span
+        [lo, hi) between the gusts' neighbouring start and end times, over which the set of
+        blowing gusts is the same as at ``t``."""
+        force = self._wind_force
+        force[:] = 0.0
+        for start, berry, f, duration in self.scenario.disturbances.wind:
+            if start <= t < start + duration:
+                force[self._wind_row[self._body[berry]]] += f
+        bounds = self._wind_bounds
+        i = bisect.bisect_right(bounds, t)
+        lo = bounds[i - 1] if i else -np.inf
+        self._wind_span = (lo, bounds[i] if i < len(bounds) else np.inf)
 
     # --- berries ----------------------------------------------------------------------------
 
@@ -440,7 +490,7 @@ class World:
         (by 19 mm where a cavity rim holds the capsule back), and the straight chord node ->
         calyx would then pass through the gripper's wall where no peduncle is."""
         m, d = self.model, self.data
-        geom = m.geom(f"ped{berry}_0").id
+        geom = self._ped_capsule[berry]
         centre, axis = d.geom_xpos[geom], d.geom_xmat[geom].reshape(3, 3)[:, 2]
         half = float(m.geom_size[geom][1])
         ends = [centre - half * axis, centre + half * axis]
