@@ -195,10 +195,11 @@ class SimGripper:
         w = self.world
         radius = w.ring_radius()
         closed = radius <= self.cfg.closed_radius + 0.002
+        berry_inside, passed_cutter = w.cavity_sensors()
         return GripperState(
             opening_radius=0.0 if closed else radius,
-            berry_inside=any(w.in_cavity(b) for b in w.berry_ids),
-            passed_cutter=any(w.passed_cutter(b) for b in w.berry_ids),
+            berry_inside=berry_inside,
+            passed_cutter=passed_cutter,
             busy=self._busy(),
             timestamp=w.time,
         )

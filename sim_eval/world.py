@@ -294,9 +294,13 @@ class World:
 
     def berry_box(self, berry: int) -> Box3D:
         """The berry's axis-aligned 3D box in the arm frame (its true extent)."""
+        return Box3D(*self._extent(berry))
+
+    def _extent(self, berry: int) -> tuple[np.ndarray, np.ndarray]:
+        """(3,) centre and (3,) size of :meth:`berry_box`, without building the box."""
         v = self.berry_vertices(berry)
         lo, hi = v.min(axis=0), v.max(axis=0)
-        return Box3D((lo + hi) / 2, hi - lo)
+        return (lo + hi) / 2, hi - lo
 
     def berry_center(self, berry: int) -> np.ndarray:
         return self.berry_box(berry).center
@@ -471,6 +475,24 @@ class World:
         dist, _ = self._axis_offset(berry)
         calyx_z = self.berry_pose(berry)[0][2]
         return dist < g.cavity_radius and calyx_z < self.tip()[2] + g.cutter_z - 0.002
+
+    def cavity_sensors(self) -> tuple[bool, bool]:
+        """(berry_inside, passed_cutter): whether any berry is :meth:`in_cavity`, and whether
+        any has :meth:`passed_cutter` (the gripper's two IR sensors), each berry's extent
+        computed once for both."""
+        g, tip = self.cfg.gripper, self.tip()
+        beam = tip[2] + g.cutter_z - g.sensor_margin
+        cutter = tip[2] + g.cutter_z - 0.002
+        inside = passed = False
+        for b in self.berry_ids:
+            centre, size = self._extent(b)
+            if not float(np.hypot(*(centre[:2] - tip[:2]))) < g.cavity_radius:
+                continue
+            inside = inside or float(centre[2] - size[2] / 2) < beam
+            passed = passed or bool(self.data.xpos[self._body[b], 2] < cutter)
+            if inside and passed:
+                break
+        return inside, passed
 
     def peduncle_crossing(self, berry: int) -> float | None:
         """Horizontal distance [m] from the axis where the berry's peduncle crosses the cutter

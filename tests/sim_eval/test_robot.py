@@ -114,10 +114,19 @@ def test_closing_around_a_peduncle_above_the_cutter_cuts_only_that_berry() -> No
     top = bottom.copy()
     top[2] = calyx_z - gripper.cfg.cutter_z + 0.012  # cutter plane 12 mm above the calyx
     arm.move_joints(inverse(arm.cfg, top, arm.joints().q), 0.5)
-    inside_seen = False
+    inside_seen, readings = False, set()
     while arm.is_moving():
         clock.sleep(0.02)
         inside_seen |= gripper.state().berry_inside
+        # the sensors read at once are the per-berry checks, whatever the berry's depth
+        sensors = world.cavity_sensors()
+        each = (
+            world.in_cavity(0) or world.in_cavity(1),
+            world.passed_cutter(0) or world.passed_cutter(1),
+        )
+        assert sensors == each
+        readings.add(sensors)
+    assert {(False, False), (True, False), (True, True)} <= readings
     state = gripper.state()
     assert inside_seen and state.berry_inside and state.passed_cutter
     assert world.in_cavity(0) and not world.in_cavity(1)
