@@ -7,6 +7,8 @@ actually runs against the reference each figure is meant to match.
 
 from __future__ import annotations
 
+import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -275,25 +277,68 @@ def settle_time(kind: str = "cluster", seed: int = 0, speed: float = 0.005) -> f
     return last
 
 
-def real_time_factors(seconds: float = 2.0, seed: int = 0) -> tuple[float, float]:
-    """(bare mj_step, World.step) real-time factors on a settled cluster scene."""
-    import time
+def real_time_factors(
+    seconds: float = 0.04,
+    repeats: int = 100,
+    seed: int = 0,
+    timer: Callable[[], float] = time.perf_counter,
+) -> tuple[float, float]:
+    """(bare mj_step, World with the arm and gripper controllers) real-time factors on a
+    settled cluster scene, each the best of ``repeats`` interleaved runs of ``seconds``.
 
+    Each repeat times bare ``mj_step`` on a copy of the world's state, then ``World.step`` with
+    :class:`~strawpick.sim_eval.robot.SimArm` and :class:`~strawpick.sim_eval.robot.SimGripper`
+    attached and the arm moving back and forth between two points under the target (the
+    reference generator and the servo at work), for the same number of steps. On a shared host
+    other processes only ever add time, so the shortest of many short interleaved runs is each
+    loop's own cost (a run of 10 steps, under a millisecond, mostly runs uninterrupted) and the
+    ratio of the two is the world's overhead; one long run of each measures the host's load as
+    much as the code. ``timer`` [s] is injectable for tests.
+    """
     import mujoco
 
+    from strawpick.runtime.control.kinematics import inverse
     from strawpick.sim_eval import scenario as S
+    from strawpick.sim_eval.robot import SimArm, SimGripper
 
+    if repeats < 1 or seconds <= 0:
+        raise ValueError(
+            f"real_time_factors: need repeats >= 1 and seconds > 0, got {repeats}, {seconds}"
+        )
     world = World(S.generate("cluster", seed))
+    arm = SimArm(world)
+    SimGripper(world)
     m, d = world.model, mujoco.MjData(world.model)
-    mujoco.mj_copyData(d, m, world.data)
-    n = int(seconds / m.opt.timestep)
-    t0 = time.perf_counter()
-    for _ in range(n):
-        mujoco.mj_step(m, d)
-    bare = n * m.opt.timestep / (time.perf_counter() - t0)
-    t0 = time.perf_counter()
-    world.step(n)
-    return bare, n * m.opt.timestep / (time.perf_counter() - t0)
+    n = max(1, int(seconds / m.opt.timestep))
+    c = world.berry_box(world.scenario.target).center
+    points = [c + [0.04, 0.0, -0.06], c + [-0.04, 0.0, -0.06]]
+    bare, stepped, legs = [], [], 0
+    for _ in range(repeats):
+        mujoco.mj_copyData(d, m, world.data)
+        t0 = timer()
+        for _ in range(n):
+            mujoco.mj_step(m, d)
+        bare.append(timer() - t0)
+        if not arm.is_moving():
+            arm.move_joints(inverse(arm.cfg, points[legs % 2], near=arm.joints().q), 0.5)
+            legs += 1
+        t0 = timer()
+        world.step(n)
+        stepped.append(timer() - t0)
+    return n * m.opt.timestep / min(bare), n * m.opt.timestep / min(stepped)
+
+
+def speed_figure(bare: float, controlled: float) -> Figure:
+    """The step-cost check: the world with its controllers against bare ``mj_step``."""
+    return Figure(
+        f"real-time factor, World.step with arm and gripper controllers / bare mj_step "
+        f"(best of interleaved runs; bare {bare:.1f}x)",
+        controlled / bare,
+        "",
+        0.75,
+        1.5,
+        "issue 14: the world with arm and gripper controllers stays within 25% of bare mj_step",
+    )
 
 
 def truss_kick(seconds: float = 3.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -354,17 +399,8 @@ def measure(quick: bool = False) -> list[Figure]:
             "must end within WorldConfig.settle_s, the settling run before time 0",
         )
     )
-    bare, stepped = real_time_factors(0.5 if quick else 2.0)
-    figures.append(
-        Figure(
-            f"real-time factor, World.step / bare mj_step (bare {bare:.1f}x)",
-            stepped / bare,
-            "",
-            0.75,
-            1.5,
-            "issue 14: the world's own per-step work stays within 25% of bare mj_step",
-        )
-    )
+    bare, controlled = real_time_factors(0.04, 60 if quick else 150)
+    figures.append(speed_figure(bare, controlled))
     return figures
 
 

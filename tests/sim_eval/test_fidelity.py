@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import itertools
 from pathlib import Path
 
+import pytest
+
 from strawpick.cli import main
-from strawpick.sim_eval.fidelity import Figure, markdown
+from strawpick.sim_eval.fidelity import Figure, markdown, real_time_factors, speed_figure
 
 
 def test_quick_fidelity_report_passes_every_physical_check(tmp_path: Path, capsys) -> None:
@@ -28,3 +31,42 @@ def test_the_markdown_marks_a_figure_out_of_range() -> None:
     assert "| a | 1 | 0.5 .. 1.5 | yes | src |" in text
     assert "| b | 2 | 0.5 .. 1.5 | **no** | src |" in text
     assert "matplotlib is not installed" in text
+
+
+def _scripted_timer(bare: list[float], stepped: list[float]):
+    """A timer whose readings make each timed run last the given durations [s], in the order
+    real_time_factors times them (bare, then stepped, per repeat)."""
+    gaps = itertools.chain.from_iterable(
+        (0.0, b, 0.0, s) for b, s in zip(bare, stepped, strict=True)
+    )
+    clock = itertools.accumulate(gaps)
+    return lambda: next(clock)
+
+
+@pytest.mark.parametrize(
+    ("bare", "stepped", "ratio", "passed"),
+    [
+        # one loaded run of each (the first) must not decide: the best of each run is kept
+        ([0.30, 0.10, 0.20], [0.90, 0.125, 0.40], 0.8, True),
+        ([0.10, 0.30, 0.10], [0.20, 0.15, 0.50], 0.1 / 0.15, False),
+        # either side of the issue's 0.75
+        ([0.10, 0.10, 0.10], [0.1 / 0.76, 0.2, 0.2], 0.76, True),
+        ([0.10, 0.10, 0.10], [0.2, 0.1 / 0.74, 0.2], 0.74, False),
+    ],
+)
+def test_the_step_cost_check_compares_the_best_of_interleaved_runs(
+    bare: list[float], stepped: list[float], ratio: float, passed: bool
+) -> None:
+    seconds = 0.02
+    factors = real_time_factors(seconds, len(bare), timer=_scripted_timer(bare, stepped))
+    simulated = int(seconds / 0.004) * 0.004
+    assert factors == pytest.approx((simulated / min(bare), simulated / min(stepped)))
+    figure = speed_figure(*factors)
+    assert figure.value == pytest.approx(ratio)
+    assert figure.passed is passed
+    assert (figure.lo, figure.hi) == (0.75, 1.5) and "controllers" in figure.name
+
+
+def test_real_time_factors_rejects_an_empty_measurement() -> None:
+    with pytest.raises(ValueError, match="repeats >= 1"):
+        real_time_factors(0.1, 0)
