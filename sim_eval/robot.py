@@ -64,6 +64,7 @@ class SimArm:
         self._amax: list[float] = np.array(self.cfg.max_accel, dtype=np.float64).tolist()
         self._lo, self._hi = self.cfg.lower.tolist(), self.cfg.upper.tolist()
         self._active = True  # a command may be in progress: _control checks whether it is
+        self._dt = world.timestep  # fixed when the model is built
         self._ctrl = world.data.ctrl
         self._act: list[int] = world.arm_act.tolist()
         world.hooks.append(self._control)
@@ -122,11 +123,18 @@ class SimArm:
         if held and not any(vref):
             self._active = False  # at rest on the reference: the servo holds the last command
             return
-        dt, lo, hi, vmax, amax = world.timestep, self._lo, self._hi, self._vmax, self._amax
+        dt, lo, hi, vmax, amax = self._dt, self._lo, self._hi, self._vmax, self._amax
         ctrl, act, ff = self._ctrl, self._act, self._feed_forward
         for i in range(3):
+            r = ref[i]
+            if (
+                not vref[i]
+                and (not vcmd[i] if goal is None else r == goal[i])
+                and ctrl[act[i]] == r
+            ):
+                continue  # an axis at rest where it is held: its step would change nothing
             ref[i], vref[i] = _axis_step(
-                ref[i],
+                r,
                 vref[i],
                 None if goal is None else goal[i],
                 vcmd[i],
@@ -178,6 +186,7 @@ class SimGripper:
         self._cmd = float(world.data.ctrl[world.finger_act[0]])
         self._rate = (g.tilt(g.closed_radius) - g.tilt(g.wide_radius)) / g.close_time
         self._closing_from: float | None = None
+        self._dt = world.timestep  # fixed when the model is built
         act = world.finger_act
         consecutive = bool(np.all(np.diff(act) == 1))
         self._act: slice | np.ndarray = slice(int(act[0]), int(act[-1]) + 1) if consecutive else act
@@ -211,7 +220,7 @@ class SimGripper:
     def _control(self, world: World) -> None:
         if self._cmd == self._target and self._closing_from is None:
             return
-        step = self._rate * world.timestep
+        step = self._rate * self._dt
         self._cmd += min(max(self._target - self._cmd, -step), step)
         world.data.ctrl[self._act] = self._cmd
         if self._closing_from is not None:
