@@ -246,7 +246,7 @@ class World:
         ``k`` = -1 / dt; the reaction on the node is left out (the node's damping is its stem's
         joints'). Every operation writes into a buffer or a view of ``data``."""
         now, rel = self._node_now, self._node_prev
-        np.take(self._xpos, self._swing_node, axis=0, out=now, mode="clip")
+        self._xpos.take(self._swing_node, 0, now, "clip")  # the method: np.take wraps it
         np.subtract(now, rel, out=rel)
         rel *= k
         rel += self._calyx_vel  # calyx velocity relative to the node
