@@ -115,7 +115,7 @@ def check_detector(bundle: Bundle, images: str | Path, limit: int = 16) -> Detec
     files = sorted(p for p in folder.rglob("*") if p.suffix.lower() in IMAGE_SUFFIXES)
     if not folder.is_dir() or not files:
         raise BundleError(f"{folder}: no {'/'.join(IMAGE_SUFFIXES)} images to check the detector")
-    detector = OnnxDetector(bundle.detector_path, bundle.perception.detector)
+    detector = OnnxDetector(bundle.detector_path, bundle.perception.detector, roles=bundle.roles)
     names = detector.class_names
     counts = np.zeros(len(names), np.int64)
     with_berries = 0

@@ -163,6 +163,7 @@ def configure_bundle(parser: argparse.ArgumentParser) -> None:
 
 def run_bundle(args: argparse.Namespace) -> int:
     from strawpick.export.bundle import check_detector, make_bundle
+    from strawpick.runtime.detector import class_thresholds, describe_thresholds
 
     bundle = make_bundle(
         args.out,
@@ -177,6 +178,9 @@ def run_bundle(args: argparse.Namespace) -> int:
         print(f"  {name:<18} {entry['bytes']:>10} bytes  sha256 {entry['sha256'][:16]}")
     print(f"bundle {bundle.folder}: verified (strawpick {bundle.manifest['strawpick_version']})")
     print(f"  classes: {bundle.roles.describe()}")
+    names = bundle.roles.names
+    thresholds = class_thresholds(bundle.perception.detector, names, bundle.roles)
+    print(f"  {describe_thresholds(names, thresholds)}")
     if args.images is None:
         print("no --images: the detector was not run on any image")
         return 0
@@ -184,8 +188,8 @@ def run_bundle(args: argparse.Namespace) -> int:
     print(check.line())
     if not check.berries:
         print(
-            f"warning: the bundle's detector sees no berry in {check.n_images} images at "
-            f"confidence {bundle.perception.detector.conf_threshold:g}: on the robot it will "
+            f"warning: the bundle's detector sees no berry in {check.n_images} images at its "
+            f"{describe_thresholds(names, thresholds)}: on the robot it will "
             "report none (check `strawpick eval detector` and the images)",
             file=sys.stderr,
         )

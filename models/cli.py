@@ -12,7 +12,12 @@ from pathlib import Path
 from typing import Any
 
 from strawpick.cli import Command
-from strawpick.constants import DETECTION_CONFIDENCE, NMS_IOU
+from strawpick.constants import (
+    DETECTION_CONFIDENCE,
+    NMS_IOU,
+    OBSTACLE_CLASSES,
+    OBSTACLE_CONFIDENCE,
+)
 from strawpick.errors import InputFileError, UsageError, refuse_existing
 
 
@@ -230,7 +235,17 @@ def _configure_detect(parser: argparse.ArgumentParser) -> None:
         "a training checkpoint's width/height, else the cfg's [net] size)",
     )
     parser.add_argument(
-        "--conf", type=float, default=DETECTION_CONFIDENCE, help="score threshold (%(default)s)"
+        "--conf",
+        type=float,
+        default=DETECTION_CONFIDENCE,
+        help="score threshold of every class but the obstacles (%(default)s, the robot's)",
+    )
+    parser.add_argument(
+        "--obstacle-conf",
+        type=float,
+        default=OBSTACLE_CONFIDENCE,
+        help=f"score threshold of the obstacle classes {', '.join(OBSTACLE_CLASSES)} "
+        "(%(default)s, the robot's)",
     )
     parser.add_argument("--iou", type=float, default=NMS_IOU, help="NMS threshold (%(default)s)")
     parser.add_argument("--letterbox", action="store_true", help="keep the aspect ratio")
@@ -248,6 +263,17 @@ def _configure_detect(parser: argparse.ArgumentParser) -> None:
         "else torch's default capped at the cores the load average leaves free)",
     )
     parser.add_argument("--out", default="detections", help="output folder (./detections)")
+
+
+def class_conf(names: tuple[str, ...], conf: float, obstacle_conf: float) -> dict[str, float]:
+    """Class name -> score threshold as on the robot: ``obstacle_conf`` for a class named in
+    :data:`strawpick.constants.OBSTACLE_CLASSES` (without case and surrounding blanks),
+    ``conf`` for every other class."""
+    obstacles = {n.strip().lower() for n in OBSTACLE_CLASSES}
+    for value, flag in ((conf, "--conf"), (obstacle_conf, "--obstacle-conf")):
+        if not 0.0 <= value <= 1.0:
+            raise UsageError(f"{flag} {value}: a score threshold is in [0, 1]")
+    return {n: obstacle_conf if n.strip().lower() in obstacles else conf for n in names}
 
 
 def _run_detect(args: argparse.Namespace) -> int:
@@ -286,9 +312,17 @@ def _run_detect(args: argparse.Namespace) -> int:
     classes = model.heads[-1].classes
     if len(names) != classes:
         raise InputFileError(f"{len(names)} names, but the cfg has {classes} classes", path=where)
-    options = DetectOptions(conf=args.conf, iou=args.iou, letterbox=args.letterbox, size=size)
+    thresholds = class_conf(names, args.conf, args.obstacle_conf)
+    options = DetectOptions(
+        conf=args.conf,
+        class_conf=tuple(thresholds.values()),
+        iou=args.iou,
+        letterbox=args.letterbox,
+        size=size,
+    )
     net_w, net_h = size or (model.net.width, model.net.height)
     print(f"{weights}: {net_w} x {net_h} input, {threads} torch thread(s)")
+    print("thresholds: " + ", ".join(f"{n!r} {t:g}" for n, t in thresholds.items()))
     out = Path(args.out)
     report: list[dict[str, Any]] = []
     for record in detect_files(model, args.images, names, options, out):
@@ -301,6 +335,7 @@ def _run_detect(args: argparse.Namespace) -> int:
         "size": [net_w, net_h],
         "threads": threads,
         "conf": args.conf,
+        "class_conf": thresholds,
         "iou": args.iou,
         "letterbox": args.letterbox,
         "images": report,

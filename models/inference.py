@@ -25,12 +25,15 @@ from strawpick.types import Detections
 
 @dataclass(frozen=True)
 class DetectOptions:
-    """conf: score threshold (objectness x class probability). iou: NMS threshold.
+    """conf: score threshold (objectness x class probability). class_conf: one threshold per
+    class index in place of ``conf`` (the runtime's per-class thresholds), or None. iou: NMS
+    threshold.
     letterbox: keep the aspect ratio with grey padding (else stretch, darknet's default).
     nms_kind: None for the last [yolo] layer's ``nms_kind``. size: the network input (width,
     height) in pixels, None for the cfg's ``[net]`` size."""
 
     conf: float = DETECTION_CONFIDENCE
+    class_conf: tuple[float, ...] | None = None
     iou: float = NMS_IOU
     letterbox: bool = False
     nms_kind: str | None = None
@@ -41,6 +44,9 @@ class DetectOptions:
             value = getattr(self, name)
             if not 0.0 <= value <= 1.0:
                 raise ValueError(f"DetectOptions.{name}: {value} outside [0, 1]")
+        for value in self.class_conf or ():
+            if not 0.0 <= value <= 1.0:  # NaN fails too
+                raise ValueError(f"DetectOptions.class_conf: {value} outside [0, 1]")
         if self.size is not None and (
             len(self.size) != 2 or min(self.size) < 32 or any(v % 32 for v in self.size)
         ):
@@ -51,15 +57,22 @@ def select(
     boxes: torch.Tensor,
     obj: torch.Tensor,
     cls: torch.Tensor,
-    conf: float,
+    conf: float | Sequence[float],
     iou: float,
     kind: str,
     beta: float,
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """One image's (N, 4) boxes, (N,) objectness, (N, C) class probabilities -> the kept
-    (K, 4) boxes, (K,) scores and (K,) classes after the threshold and per-class NMS."""
+    (K, 4) boxes, (K,) scores and (K,) classes after the threshold (one, or (C,) one per
+    class) and per-class NMS."""
     scores = obj[:, None] * cls  # (N, C)
-    candidate, klass = torch.nonzero(scores > conf, as_tuple=True)
+    if isinstance(conf, float | int):
+        over = scores > conf
+    else:
+        if len(conf) != scores.shape[-1]:
+            raise ValueError(f"select: {len(conf)} thresholds for {scores.shape[-1]} classes")
+        over = scores > torch.tensor(list(conf), dtype=scores.dtype, device=scores.device)
+    candidate, klass = torch.nonzero(over, as_tuple=True)
     b, s = boxes[candidate], scores[candidate, klass]
     keep = nms_per_class(b, s, klass, iou, kind, beta)
     return b[keep], s[keep], klass[keep]
@@ -85,9 +98,10 @@ def detect(
         model.train(was_training)
     last = model.heads[-1]
     kind = options.nms_kind or last.nms_kind
+    conf = options.class_conf if options.class_conf is not None else options.conf
     return [
         _to_detections(
-            select(boxes[i], obj[i], cls[i], options.conf, options.iou, kind, last.beta_nms),
+            select(boxes[i], obj[i], cls[i], conf, options.iou, kind, last.beta_nms),
             p.info,
         )
         for i, p in enumerate(prepared)

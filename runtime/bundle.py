@@ -236,7 +236,7 @@ def perception_loop(bundle: Bundle, camera: Camera) -> PerceptionLoop:
     from strawpick.runtime.embedding import appearance_model
 
     config = bundle.perception
-    detector = OnnxDetector(bundle.detector_path, config.detector)
+    detector = OnnxDetector(bundle.detector_path, config.detector, roles=bundle.roles)
     descriptor = None
     if bundle.descriptor_path is not None and config.use_descriptor:
         descriptor = appearance_model(

@@ -13,11 +13,10 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from strawpick.constants import OBSTACLE_CLASSES, TARGET_CLASS
 from strawpick.errors import StrawpickError
 
-#: The defaults of PickingConfig.target_class and obstacle_classes.
-TARGET_CLASS = "ripe"
-OBSTACLE_CLASSES: tuple[str, ...] = ("unripe",)
+__all__ = ["OBSTACLE_CLASSES", "TARGET_CLASS", "ClassRoles", "ClassRolesError", "class_roles"]
 
 
 class ClassRolesError(StrawpickError, ValueError):

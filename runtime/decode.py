@@ -85,7 +85,7 @@ def clip_boxes_batch(boxes_xyxy: np.ndarray, width: int, height: int) -> np.ndar
 def select_detections(
     boxes_xyxy: np.ndarray,
     scores: np.ndarray,
-    conf_threshold: float,
+    conf_threshold: float | np.ndarray,
     iou_threshold: float,
     nms_kind: NmsKind = "greedy",
     beta: float = BETA_NMS,
@@ -93,11 +93,20 @@ def select_detections(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """One image's candidates -> the kept (K, 4) boxes, (K,) scores, (K,) int64 classes.
 
-    boxes_xyxy: (N, 4); scores: (N, C). As darknet: every (box, class) whose score is over
-    ``conf_threshold`` is a candidate, then per-class NMS (``strawpick.models.inference``
-    does the same in torch).
+    boxes_xyxy: (N, 4); scores: (N, C). conf_threshold: one threshold for every class, or (C,)
+    one per class (:func:`strawpick.runtime.detector.class_thresholds`). As darknet: every
+    (box, class) whose score is over its class's threshold is a candidate, then per-class NMS
+    (``strawpick.models.inference`` does the same in torch). Rows are first kept where any
+    score is over the lowest threshold, then each class's own threshold applies.
     """
-    rows, classes = np.nonzero(scores > conf_threshold)
+    thresholds = np.asarray(conf_threshold, dtype=scores.dtype)
+    if thresholds.ndim == 1 and thresholds.shape[0] != scores.shape[-1]:
+        raise ValueError(
+            f"select_detections: {thresholds.shape[0]} thresholds for {scores.shape[-1]} classes"
+        )
+    rows = np.nonzero((scores > thresholds.min()).any(axis=-1))[0]
+    sub_rows, classes = np.nonzero(scores[rows] > thresholds)
+    rows = rows[sub_rows]
     boxes, best = boxes_xyxy[rows], scores[rows, classes]
     keep = nms(boxes, best, classes, iou_threshold, nms_kind, beta, max_detections)
     return (

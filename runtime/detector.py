@@ -27,7 +27,7 @@ import numpy as np
 import onnxruntime as ort
 
 from strawpick.config import check_range, spec
-from strawpick.constants import DETECTION_CONFIDENCE, NMS_IOU
+from strawpick.constants import DETECTION_CONFIDENCE, NMS_IOU, OBSTACLE_CONFIDENCE
 from strawpick.errors import UsageError
 from strawpick.preprocess import (
     LETTERBOX_FILL,
@@ -36,6 +36,7 @@ from strawpick.preprocess import (
     letterbox_geometry,
     preprocess,
 )
+from strawpick.runtime.class_roles import ClassRoles, ClassRolesError, class_roles
 from strawpick.runtime.decode import decode_heads, select_detections
 from strawpick.runtime.fp16 import upcast_fp16
 from strawpick.runtime.graph_outputs import expose_outputs
@@ -54,7 +55,11 @@ GPU_PROVIDERS = ("TensorrtExecutionProvider", "CUDAExecutionProvider")
 
 @dataclass(frozen=True)
 class DetectorConfig:
-    """conf_threshold: on objectness x class probability (the paper's robot uses 0.7).
+    """conf_threshold: on objectness x class probability, the target class's (the paper's
+    robot uses 0.7) and that of any class that is not an obstacle. obstacle_threshold: the
+    obstacle classes' (``PickingConfig.obstacle_classes``, "unripe"), lower because an unseen
+    obstacle is captured with the target while a false one only costs a push
+    (:data:`strawpick.constants.OBSTACLE_CONFIDENCE`; :func:`class_thresholds` resolves both).
     providers: "auto" (TensorRT, CUDA when present, else CPU), "cpu", or a comma list.
     allow_spinning: ONNX Runtime's worker threads busy-wait after a run; off by default
     because on a robot computer the cores are shared (tracker, controller, camera), where
@@ -62,7 +67,8 @@ class DetectorConfig:
     upcast_fp16_on_cpu: run an fp16 file in fp32 when only the CPU provider runs it
     (``runtime/fp16.py``)."""
 
-    conf_threshold: float = spec(DETECTION_CONFIDENCE, lo=0.0, hi=1.0)
+    conf_threshold: float = spec(DETECTION_CONFIDENCE, lo=0.0, hi=1.0, help="target class")
+    obstacle_threshold: float = spec(OBSTACLE_CONFIDENCE, lo=0.0, hi=1.0, help="obstacles")
     iou_threshold: float = spec(NMS_IOU, lo=0.0, hi=1.0)
     max_detections: int = spec(100, lo=1, hi=10000)
     intra_op_threads: int = spec(2, lo=0, hi=256, help="0 = onnxruntime's default")
@@ -74,6 +80,33 @@ class DetectorConfig:
 
     def __post_init__(self) -> None:
         check_range(self)
+
+
+def class_thresholds(
+    config: DetectorConfig, names: Sequence[str], roles: ClassRoles | None = None
+) -> np.ndarray:
+    """(C,) float32: the score threshold of each class of a model whose class names are
+    ``names``: ``obstacle_threshold`` for the obstacles of ``roles``, ``conf_threshold`` for
+    the target. Without ``roles``, those of the default names
+    (:func:`~strawpick.runtime.class_roles.class_roles`: "ripe" the target, "unripe" an
+    obstacle); a model whose names these cannot map (a class that is neither) has every class
+    at ``conf_threshold``."""
+    out = np.full(len(names), config.conf_threshold, np.float32)
+    if roles is None:
+        try:
+            roles = class_roles(names)
+        except ClassRolesError:
+            return out
+    if roles.names != tuple(names):
+        raise ClassRolesError(f"class roles for {roles.names} given with classes {tuple(names)}")
+    out[list(roles.obstacles)] = config.obstacle_threshold
+    return out
+
+
+def describe_thresholds(names: Sequence[str], thresholds: Sequence[float]) -> str:
+    """One line: ``thresholds: 'ripe' 0.7, 'unripe' 0.4``."""
+    pairs = ", ".join(f"{n!r} {float(t):.3g}" for n, t in zip(names, thresholds, strict=True))
+    return f"thresholds: {pairs}"
 
 
 def choose_providers(request: str) -> list[str]:
@@ -161,7 +194,9 @@ class OnnxDetector:
     :meth:`detect` returns the detections; :meth:`detect_frame` also returns the intermediate
     tensors it is asked for (an embedding head's feature map). ``extra_outputs`` names tensors
     the session returns from the start; a tensor asked for later is added to the session then
-    (rebuilt once).
+    (rebuilt once). ``roles`` says which classes are obstacles (their threshold is
+    ``config.obstacle_threshold``); None reads them from the model's class names with the
+    default target and obstacle names (:func:`class_thresholds`).
     """
 
     def __init__(
@@ -169,6 +204,7 @@ class OnnxDetector:
         path: str | Path,
         config: DetectorConfig | None = None,
         extra_outputs: Sequence[str] = (),
+        roles: ClassRoles | None = None,
     ) -> None:
         self.path = Path(path)
         self.config = config or DetectorConfig()
@@ -176,6 +212,8 @@ class OnnxDetector:
         self.meta: ModelMeta = read_meta(self.session)
         if self.meta.kind != "detector":
             raise MetadataError(f"{path}: a {self.meta.kind} model, not a detector")
+        #: (C,) the score threshold of each class (:func:`class_thresholds`)
+        self.thresholds = class_thresholds(self.config, self.meta.class_names, roles)
         self.input_name = self.session.get_inputs()[0].name
         #: seconds spent in the last detect_frames: "preprocess", "network", "postprocess"
         self.last_timing: dict[str, float] = {}
@@ -269,7 +307,7 @@ class OnnxDetector:
             kept_boxes, kept_scores, kept_classes = select_detections(
                 boxes[i],
                 scores[i],
-                c.conf_threshold,
+                self.thresholds,
                 c.iou_threshold,
                 m.nms_kind,
                 m.beta_nms,

@@ -31,7 +31,8 @@ class EmptyWatch:
         return (
             f"no berry detected in the first {self.seen} frames: check the detector (run "
             "`strawpick eval detector` on the team's images), its confidence threshold "
-            "(perception.yaml detector.conf_threshold), the camera's view and the lighting"
+            "(perception.yaml detector.conf_threshold, obstacle_threshold), the camera's view "
+            "and the lighting"
         )
 
     def summary(self) -> str:

@@ -15,6 +15,19 @@ from __future__ import annotations
 #: "To avoid picking unripe strawberries, the confidence rate was set relatively high at 0.7".
 DETECTION_CONFIDENCE = 0.7
 
+#: Score an obstacle class's detection needs on the robot (every class of
+#: ``PickingConfig.obstacle_classes``, "unripe"); the target class keeps DETECTION_CONFIDENCE.
+#: Lower because an obstacle the detector misses is captured with the target, while a false
+#: obstacle only costs a push. Chosen on the shipped model's held-out PR curve: see
+#: OBSTACLE_CONFIDENCE_SOURCE below and docs/perception.md, "Per-class thresholds".
+OBSTACLE_CONFIDENCE = 0.7
+
+#: The detector's class names of the berries picked and of those only avoided: the defaults of
+#: ``PickingConfig.target_class`` / ``obstacle_classes`` (``runtime/class_roles.py`` maps a
+#: model's names to them) and of the thresholds above in ``strawpick detect``.
+TARGET_CLASS = "ripe"
+OBSTACLE_CLASSES: tuple[str, ...] = ("unripe",)
+
 #: IoU at which a detection matches a labelled box when average precision is computed. Paper,
 #: Section 3.1.2: "The intersection over union (IOU) threshold for the evaluation was 0.5".
 AP_IOU = 0.5

@@ -82,10 +82,13 @@ def test_decoded_dynamic_export_matches_torch(tmp_path):
     x = np.stack([preprocess(im, 96, 64).tensor for im in images])
     assert verify_detector(str(path), micro(), x).ok  # batch of 3 through the dynamic axis
     # The runtime on decoded outputs gives the torch detector's detections.
-    config = DetectorConfig(conf_threshold=0.6, exact_preprocess=True, max_detections=1000)
+    config = DetectorConfig(
+        conf_threshold=0.6, obstacle_threshold=0.5, exact_preprocess=True, max_detections=1000
+    )
     runtime = OnnxDetector(path, config)
+    np.testing.assert_array_equal(runtime.thresholds, np.float32([0.6, 0.5]))  # ripe, unripe
     ours = runtime.detect_batch(images)
-    theirs = detect(micro(), images, DetectOptions(conf=0.6, letterbox=False))
+    theirs = detect(micro(), images, DetectOptions(class_conf=(0.6, 0.5), letterbox=False))
     assert sum(len(d) for d in theirs) > 0
     for a, b in zip(ours, theirs, strict=True):
         assert len(a) == len(b)

@@ -74,11 +74,13 @@ def test_fast_preprocess_matches_darknet_resize(letterbox):
 
 def test_onnx_detector_gives_the_torch_detections(onnx_path):
     images = synthetic_images(4, seed=11)
-    detector = OnnxDetector(
-        onnx_path, DetectorConfig(conf_threshold=0.6, exact_preprocess=True, intra_op_threads=1)
+    config = DetectorConfig(
+        conf_threshold=0.6, obstacle_threshold=0.5, exact_preprocess=True, intra_op_threads=1
     )
+    detector = OnnxDetector(onnx_path, config)
     ours = detector.detect_batch(images)
-    theirs = detect(micro(), images, DetectOptions(conf=0.6, letterbox=False))
+    options = DetectOptions(class_conf=tuple(detector.thresholds.tolist()), letterbox=False)
+    theirs = detect(micro(), images, options)
     assert sum(len(d) for d in theirs) > 0
     for a, b in zip(ours, theirs, strict=True):
         assert len(a) == len(b)
