@@ -18,9 +18,22 @@ DETECTION_CONFIDENCE = 0.7
 #: Score an obstacle class's detection needs on the robot (every class of
 #: ``PickingConfig.obstacle_classes``, "unripe"); the target class keeps DETECTION_CONFIDENCE.
 #: Lower because an obstacle the detector misses is captured with the target, while a false
-#: obstacle only costs a push. Chosen on the shipped model's held-out PR curve: see
-#: OBSTACLE_CONFIDENCE_SOURCE below and docs/perception.md, "Per-class thresholds".
-OBSTACLE_CONFIDENCE = 0.7
+#: obstacle only costs a push. Chosen on the shipped model's PR curve of held-out synthetic
+#: scenes (``strawpick eval detector`` of models/zoo's .weights at 256 x 256 on
+#: ``data synth --images 120 --sequences 0 --no-reid --seed 1000``; docs/perception.md,
+#: "Per-class thresholds"): the rule is the highest threshold whose unripe recall reaches
+#: RECALL_TARGET, else the one of the highest recall at PRECISION_FLOOR. That curve ends at
+#: 51.5% recall, so the floor chose: 0.19 keeps 27.2% of the unripe berries (97 of 357) at
+#: 95.1% precision, where 0.7 kept 9.8% (35); no unripe detection over it lies on a ripe one.
+OBSTACLE_CONFIDENCE = 0.19
+
+#: The recall of each class at which ``strawpick eval detector`` reports the threshold that
+#: reaches it (and the precision there): the obstacles' recall the runtime aims for.
+RECALL_TARGET = 0.8
+
+#: The precision of each class at which ``strawpick eval detector`` reports the threshold of
+#: the highest recall (the ripe precision the runtime aims for).
+PRECISION_FLOOR = 0.95
 
 #: The detector's class names of the berries picked and of those only avoided: the defaults of
 #: ``PickingConfig.target_class`` / ``obstacle_classes`` (``runtime/class_roles.py`` maps a

@@ -9,6 +9,15 @@ in descending score over the whole set; each one matches its highest-IoU box). B
 pixels of the original images; ground truth is one :class:`GroundTruth` per image, detections
 one :class:`strawpick.types.Detections` per image.
 
+Operating points: the recall and precision of one class's detections scoring over a threshold
+(:func:`operating_point`, "over" as the runtime's ``score > threshold``), and the highest
+threshold, on a grid of ``step``, whose recall reaches a target (:func:`threshold_for_recall`):
+and the threshold of the highest recall at a precision floor (:func:`threshold_for_precision`):
+how the runtime's per-class thresholds are read off a held-out PR curve. A curve evaluated down
+to a score threshold (``EVAL_CONFIDENCE``) holds every operating point above it: greedy
+per-class NMS keeps the same boxes over any threshold whether the threshold is applied before
+or after it.
+
 Re-identification: CMC rank-k and mean average precision (mAP). Queries are searched in a
 gallery by cosine distance between unit features; a query whose identity is absent from the
 gallery is skipped (it has no correct answer to rank).
@@ -86,6 +95,78 @@ def class_curve(
     ap = all_point_ap(recall, precision) if n_truth else float("nan")
     scores = np.array([r[0] for r in records])
     return ClassCurve(recall, precision, scores, ap, n_truth)
+
+
+@dataclass(frozen=True)
+class OperatingPoint:
+    """One class's detections scoring over ``threshold``: how many (``detections``), how many
+    of them match a labelled box (``true_positives``), recall (of ``n_truth`` boxes) and
+    precision (nan with no detection)."""
+
+    threshold: float
+    recall: float
+    precision: float
+    detections: int
+    true_positives: int
+    n_truth: int
+
+    def as_dict(self) -> dict[str, float | int]:
+        return {
+            "threshold": self.threshold,
+            "recall": self.recall,
+            "precision": self.precision,
+            "detections": self.detections,
+            "true_positives": self.true_positives,
+            "n_truth": self.n_truth,
+        }
+
+
+def operating_point(curve: ClassCurve, threshold: float) -> OperatingPoint:
+    """The detections of ``curve`` whose score is over ``threshold`` (strictly, as the
+    runtime keeps them)."""
+    kept = int(np.count_nonzero(curve.scores > threshold))
+    tp = int(round(float(curve.recall[kept - 1]) * curve.n_truth)) if kept else 0
+    recall = tp / curve.n_truth if curve.n_truth else float("nan")
+    precision = tp / kept if kept else float("nan")
+    return OperatingPoint(float(threshold), recall, precision, kept, tp, curve.n_truth)
+
+
+def threshold_for_recall(
+    curve: ClassCurve, target: float, step: float = 0.01
+) -> OperatingPoint | None:
+    """The operating point at the highest threshold on the grid ``k * step`` (k >= 0) whose
+    recall is at least ``target``; None when no threshold reaches it (the curve's last recall
+    is below ``target``, or the class has no labelled box)."""
+    if not 0.0 <= target <= 1.0 or not step > 0.0:
+        raise ValueError(f"threshold_for_recall: target {target} not in [0, 1] or step {step}")
+    if curve.n_truth == 0 or len(curve.recall) == 0:
+        return None
+    reached = np.nonzero(curve.recall >= target - 1e-12)[0]
+    if len(reached) == 0:
+        return None
+    score = float(curve.scores[reached[0]])  # the first detection that reaches the target
+    k = int(np.floor(score / step + 1e-9))
+    if k * step >= score:  # strictly under the score, so that the detection is kept
+        k -= 1
+    threshold = round(max(k, 0) * step, 10)
+    return operating_point(curve, threshold)
+
+
+def threshold_for_precision(
+    curve: ClassCurve, floor: float, step: float = 0.01
+) -> OperatingPoint | None:
+    """The operating point of the highest recall whose precision is at least ``floor``, on the
+    grid of thresholds ``k * step`` below 1: recall only grows as the threshold falls, so it is
+    the lowest such threshold. None when no threshold keeps a detection at that precision."""
+    if not 0.0 <= floor <= 1.0 or not step > 0.0:
+        raise ValueError(f"threshold_for_precision: floor {floor} not in [0, 1] or step {step}")
+    best: OperatingPoint | None = None
+    for k in range(int(np.ceil(1.0 / step - 1e-9)) - 1, -1, -1):  # high to low thresholds
+        point = operating_point(curve, round(k * step, 10))
+        good = point.detections > 0 and point.precision >= floor - 1e-12
+        if good and (best is None or point.recall >= best.recall):
+            best = point
+    return best
 
 
 def confusion_matrix(

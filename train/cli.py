@@ -34,7 +34,18 @@ TRAIN_FLAGS = (
 #: the TrainConfig fields whose flag always counts (its default over the YAML's value)
 TRAIN_GIVEN = ("device", "out")
 #: the EvalConfig fields ``eval detector`` exposes
-EVAL_OPTIONS = ("split", "out", "device", "conf_thresh", "confusion_conf", "width", "height")
+EVAL_OPTIONS = (
+    "split",
+    "out",
+    "device",
+    "conf_thresh",
+    "confusion_conf",
+    "obstacle_conf",
+    "recall_target",
+    "precision_floor",
+    "width",
+    "height",
+)
 
 
 def _train_configure(p: argparse.ArgumentParser) -> None:
@@ -88,7 +99,11 @@ def _eval_configure(p: argparse.ArgumentParser) -> None:
 
 def _eval_run(args: argparse.Namespace) -> int:
     from strawpick.models.zoo import resolve_cfg
-    from strawpick.train.detector.evaluate import eval_detector, usefulness_warnings
+    from strawpick.train.detector.evaluate import (
+        eval_detector,
+        operating_point_lines,
+        usefulness_warnings,
+    )
 
     config = EvalConfig(
         cfg=resolve_cfg(args.cfg),
@@ -106,6 +121,9 @@ def _eval_run(args: argparse.Namespace) -> int:
     print(" " * (width + 7) + "".join(f"{n:>{width}}" for n in labels))
     for name, row in zip(labels, result.confusion.tolist(), strict=True):
         print(f"  true {name:<{width}}" + "".join(f"{v:>{width}d}" for v in row))
+    print("operating points on the PR curves (detections scoring over the threshold):")
+    for line in operating_point_lines(result):
+        print(f"  {line}")
     for line in usefulness_warnings(result, args.confusion_conf):
         print(f"warning: {line}", file=sys.stderr)
     print(f"wrote into {args.out}/ (--out): {', '.join(p.name for p in paths.values())}")

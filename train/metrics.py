@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from strawpick.metrics import ClassCurve, GroundTruth
+from strawpick.metrics import ClassCurve, GroundTruth, OperatingPoint
 from strawpick.types import Detections
 
 
@@ -63,22 +63,44 @@ def coco_map(
     return float(ev.stats[0]), float(ev.stats[1])
 
 
-def plot_pr_curves(curves: Sequence[ClassCurve], names: Sequence[str], path: Path) -> Path:
-    """Precision-recall curves of every class in one PNG (like the paper's Fig. 11a)."""
+def plot_pr_curves(
+    curves: Sequence[ClassCurve],
+    names: Sequence[str],
+    path: Path,
+    points: Sequence[Sequence[tuple[str, OperatingPoint]]] = (),
+) -> Path:
+    """Precision-recall curves of every class in one PNG (like the paper's Fig. 11a).
+
+    ``points``: per class (in class order), labelled operating points marked on its curve
+    (the runtime's threshold, the one reaching a recall target)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(5, 4.2), dpi=120)
-    for curve, name in zip(curves, names, strict=True):
+    fig, ax = plt.subplots(figsize=(6, 5), dpi=120)
+    markers: dict[str, str] = {}  # one marker per label, the same on every class's curve
+    for k, (curve, name) in enumerate(zip(curves, names, strict=True)):
         r = np.concatenate([[0.0], curve.recall])
         p = np.concatenate([[1.0], curve.precision])
-        ax.plot(r, p, label=f"{name} (AP {100 * curve.ap:.1f}%)")
+        (line,) = ax.plot(r, p, label=f"{name} (AP {100 * curve.ap:.1f}%)")
+        for label, point in points[k] if k < len(points) else ():
+            marker = markers.setdefault(label, "ovsD^<>"[len(markers) % 7])
+            if point.detections == 0:
+                continue
+            ax.plot(
+                point.recall,
+                point.precision,
+                marker,
+                color=line.get_color(),
+                markeredgecolor="black",
+                label=f"{name} {label} @ {point.threshold:g}: "
+                f"R {100 * point.recall:.0f}% P {100 * point.precision:.0f}%",
+            )
     ax.set(xlabel="Recall", ylabel="Precision", xlim=(0, 1), ylim=(0, 1.02))
     ax.set_title("Precision-recall, IoU 0.5")
     ax.grid(alpha=0.3)
-    ax.legend(loc="lower left")
+    ax.legend(loc="lower left", fontsize="small")
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path)

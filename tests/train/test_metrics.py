@@ -16,8 +16,16 @@ from strawpick.metrics import (
     all_point_ap,
     class_curve,
     confusion_matrix,
+    operating_point,
+    threshold_for_precision,
+    threshold_for_recall,
 )
-from strawpick.train.detector.evaluate import EvalResult, usefulness_warnings
+from strawpick.train.detector.evaluate import (
+    EvalResult,
+    operating_point_lines,
+    runtime_thresholds,
+    usefulness_warnings,
+)
 from strawpick.train.metrics import coco_map
 from strawpick.types import Detections
 
@@ -102,6 +110,89 @@ def test_evaluation_says_when_the_model_is_useless() -> None:
     assert usefulness_warnings(fine, 0.7) == []
 
 
+def _hand_curve() -> ClassCurve:
+    """Six detections of one class, in descending score, against five labelled boxes: hits
+    1 1 0 1 1 0 -> recall .2 .4 .4 .6 .8 .8, precision 1 1 2/3 3/4 4/5 2/3."""
+    tp = np.array([1, 1, 0, 1, 1, 0])
+    ctp = np.cumsum(tp)
+    recall, precision = ctp / 5, ctp / np.arange(1, 7)
+    scores = np.array([0.9, 0.8, 0.6, 0.45, 0.3, 0.1])
+    return ClassCurve(recall, precision, scores, all_point_ap(recall, precision), 5)
+
+
+def test_operating_points_on_a_hand_made_curve() -> None:
+    curve = _hand_curve()
+    p = operating_point(curve, 0.5)
+    assert (p.detections, p.true_positives, p.recall) == (3, 2, 0.4)
+    assert p.precision == pytest.approx(2 / 3)
+    # over the threshold, strictly, as the runtime keeps a detection
+    assert operating_point(curve, 0.45).detections == 3
+    assert operating_point(curve, 0.44).detections == 4
+    empty = operating_point(curve, 0.95)
+    assert empty.detections == 0 and empty.recall == 0.0 and np.isnan(empty.precision)
+    # the highest threshold on the 0.01 grid reaching the recall: just under the detection's
+    # score that reaches it
+    at80 = threshold_for_recall(curve, 0.8)
+    assert at80 is not None and at80.threshold == pytest.approx(0.29)
+    assert (at80.recall, at80.precision, at80.detections) == (0.8, 0.8, 5)
+    at60 = threshold_for_recall(curve, 0.6)
+    assert at60 is not None and at60.threshold == pytest.approx(0.44)
+    assert (at60.recall, at60.precision) == (0.6, 0.75)
+    assert threshold_for_recall(curve, 0.45).threshold == pytest.approx(0.44)
+    coarse = threshold_for_recall(curve, 0.6, step=0.1)
+    assert coarse is not None and coarse.threshold == pytest.approx(0.4)
+    assert threshold_for_recall(curve, 0.9) is None  # the curve ends at 0.8
+    # the highest recall at a precision floor: the lowest threshold keeping it
+    floor80 = threshold_for_precision(curve, 0.8)
+    assert floor80 is not None and floor80.threshold == pytest.approx(0.1)
+    assert (floor80.recall, floor80.precision) == (0.8, 0.8)
+    floor90 = threshold_for_precision(curve, 0.9)
+    assert floor90 is not None and floor90.threshold == pytest.approx(0.6)
+    assert (floor90.recall, floor90.precision, floor90.detections) == (0.4, 1.0, 2)
+    none = ClassCurve(np.zeros(0), np.zeros(0), np.zeros(0), float("nan"), 0)
+    assert threshold_for_recall(none, 0.8) is None and threshold_for_precision(none, 0.9) is None
+    with pytest.raises(ValueError, match="target"):
+        threshold_for_recall(curve, 1.5)
+
+
+def test_the_evaluation_reports_the_runtime_operating_points(tmp_path: Path) -> None:
+    assert runtime_thresholds(("ripe", "unripe"), 0.7, 0.4) == (0.7, 0.4)
+    assert runtime_thresholds(("unripe", "ripe"), 0.7, 0.4) == (0.4, 0.7)
+    assert runtime_thresholds(("berry",), 0.7, 0.4) == (0.7,)  # no roles: one threshold
+    curve = _hand_curve()
+    result = EvalResult(
+        ("ripe", "unripe"), (curve.ap, curve.ap), 0.0, 0.0, 0.0, np.zeros((3, 3), np.int64),
+        (curve, curve), (0.7, 0.4), 0.8, 0.9,
+    )  # fmt: skip
+    ripe, unripe = result.operating_points()
+    assert ripe["runtime"].threshold == 0.7 and ripe["runtime"].detections == 2
+    assert unripe["runtime"].threshold == 0.4 and unripe["runtime"].recall == 0.6
+    assert unripe["recall_target"].threshold == pytest.approx(0.29)
+    assert unripe["precision_floor"].threshold == pytest.approx(0.6)
+    lines = operating_point_lines(result)
+    assert any(
+        line.startswith("unripe") and "runtime" in line and "0.40" in line and "60.0%" in line
+        for line in lines
+    )
+    assert any("recall >= 80%" in line and "0.29" in line for line in lines)
+    from types import SimpleNamespace
+
+    from strawpick.train.detector.evaluate import write_eval_outputs
+
+    no_images = SimpleNamespace(ds=SimpleNamespace(samples=[]))  # the detections' image names
+    paths = write_eval_outputs(result, [], no_images, tmp_path)  # type: ignore[arg-type]
+    points = json.loads(paths["metrics"].read_text())["operating_points"]
+    assert points["unripe"]["runtime"]["recall"] == 0.6
+    assert points["unripe"]["recall_target"]["threshold"] == pytest.approx(0.29)
+    assert paths["pr_curves"].stat().st_size > 0
+    short = EvalResult(
+        ("ripe",), (curve.ap,), 0.0, 0.0, 0.0, np.zeros((2, 2), np.int64), (curve,), (), 0.95
+    )
+    (points,) = short.operating_points()  # no runtime thresholds given: no runtime point
+    assert set(points) == {"recall_target", "precision_floor"} and points["recall_target"] is None
+    assert any("not reached" in line for line in operating_point_lines(short))
+
+
 def test_train_and_eval_commands(
     tmp_path: Path, synthetic: Path, make_cfg: Callable, capsys: pytest.CaptureFixture
 ) -> None:
@@ -156,6 +247,12 @@ def test_train_and_eval_commands(
     assert "warning:" in captured.err and "confidence 0.7" in captured.err
     metrics = json.loads((ev / "metrics.json").read_text())
     assert set(metrics) >= {"map50", "map50_95", "ap50/ripe", "ap50/unripe", "confusion"}
+    assert set(metrics["operating_points"]["unripe"]) == {
+        "runtime",
+        "recall_target",
+        "precision_floor",
+    }
+    assert "operating points on the PR curves" in printed
     assert (ev / "pr_curves.png").stat().st_size > 0
     assert (
         main(

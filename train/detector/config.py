@@ -11,7 +11,14 @@ from pathlib import Path
 from typing import Literal
 
 from strawpick.config import ConfigError, check_range, spec
-from strawpick.constants import DETECTION_CONFIDENCE, EVAL_CONFIDENCE, NMS_IOU
+from strawpick.constants import (
+    DETECTION_CONFIDENCE,
+    EVAL_CONFIDENCE,
+    NMS_IOU,
+    OBSTACLE_CONFIDENCE,
+    PRECISION_FLOOR,
+    RECALL_TARGET,
+)
 
 Policy = Literal["cfg", "constant", "steps", "sgdr", "cosine"]
 
@@ -118,7 +125,16 @@ class EvalConfig:
     conf_thresh: float = spec(EVAL_CONFIDENCE, lo=0.0, hi=1.0, help="AP score threshold")
     nms_iou: float = spec(NMS_IOU, lo=0.0, hi=1.0)
     confusion_conf: float = spec(
-        DETECTION_CONFIDENCE, lo=0.0, hi=1.0, help="confidence of the confusion matrix"
+        DETECTION_CONFIDENCE, lo=0.0, hi=1.0, help="the target's runtime threshold (and confusion)"
+    )
+    obstacle_conf: float = spec(
+        OBSTACLE_CONFIDENCE, lo=0.0, hi=1.0, help="the obstacle classes' runtime threshold"
+    )
+    recall_target: float = spec(
+        RECALL_TARGET, lo=0.0, hi=1.0, help="report each class's threshold reaching this recall"
+    )
+    precision_floor: float = spec(
+        PRECISION_FLOOR, lo=0.0, hi=1.0, help="report each class's highest recall at this precision"
     )
     batch: int = spec(8, lo=1)
 

@@ -7,6 +7,12 @@ original image pixels through the same geometry.
 Detections are darknet's: every box whose ``objectness * class probability`` exceeds
 ``conf_thresh`` for some class is one detection of that class, then per-class NMS at
 ``nms_iou``.
+
+Beside AP, each class's operating points are read off its PR curve
+(:func:`strawpick.metrics.operating_point`): at the runtime's threshold for that class (the
+target's ``confusion_conf``, the obstacles' ``obstacle_conf``, roles from the class names as
+:mod:`strawpick.runtime.class_roles` maps them) and at the highest threshold that reaches
+``recall_target`` (how the runtime's obstacle threshold is chosen).
 """
 
 from __future__ import annotations
@@ -21,16 +27,33 @@ import torch
 from torch import nn
 from torchvision.ops import batched_nms
 
-from strawpick.constants import DETECTION_CONFIDENCE, EVAL_CONFIDENCE, NMS_IOU
+from strawpick.constants import (
+    DETECTION_CONFIDENCE,
+    EVAL_CONFIDENCE,
+    NMS_IOU,
+    OBSTACLE_CONFIDENCE,
+    PRECISION_FLOOR,
+    RECALL_TARGET,
+)
 from strawpick.datasets import read_dataset
 from strawpick.datasets.torch_dataset import DetectionTorchDataset, collate_fn
 from strawpick.datasets.validate import check_classes
-from strawpick.metrics import ClassCurve, GroundTruth, class_curve, confusion_matrix
+from strawpick.metrics import (
+    ClassCurve,
+    GroundTruth,
+    OperatingPoint,
+    class_curve,
+    confusion_matrix,
+    operating_point,
+    threshold_for_precision,
+    threshold_for_recall,
+)
 from strawpick.models.checkpoint import DETECTOR_TRAINING, detector_weights, read_checkpoint_of
 from strawpick.models.darknet import Darknet
 from strawpick.models.weights import load_darknet_weights
 from strawpick.models.yolo import YoloHead, decode
 from strawpick.preprocess import boxes_network_to_image, letterbox_geometry
+from strawpick.runtime.class_roles import ClassRolesError, class_roles
 from strawpick.train.detector import build
 from strawpick.train.detector.config import EvalConfig
 from strawpick.train.metrics import coco_map, plot_pr_curves
@@ -39,7 +62,10 @@ from strawpick.types import Detections
 
 @dataclass(frozen=True)
 class EvalResult:
-    """Metrics of one evaluation; ``ap50`` per class (nan for a class without boxes)."""
+    """Metrics of one evaluation; ``ap50`` per class (nan for a class without boxes).
+    thresholds: the runtime's score threshold of each class (:func:`runtime_thresholds`;
+    empty: none given); recall_target, precision_floor: the recall whose threshold and the
+    precision at which the highest recall :meth:`operating_points` reports."""
 
     class_names: tuple[str, ...]
     ap50: tuple[float, ...]
@@ -48,6 +74,23 @@ class EvalResult:
     coco_map50: float
     confusion: np.ndarray  # (C + 1, C + 1), rows true, columns predicted, last = none
     curves: tuple[ClassCurve, ...]
+    thresholds: tuple[float, ...] = ()
+    recall_target: float = RECALL_TARGET
+    precision_floor: float = PRECISION_FLOOR
+
+    def operating_points(self) -> list[dict[str, OperatingPoint | None]]:
+        """Per class: ``runtime`` (at its runtime threshold; absent without thresholds),
+        ``recall_target`` (the highest threshold reaching the target recall) and
+        ``precision_floor`` (the highest recall at that precision); None where none does."""
+        out: list[dict[str, OperatingPoint | None]] = []
+        for k, curve in enumerate(self.curves):
+            points: dict[str, OperatingPoint | None] = {}
+            if self.thresholds:
+                points["runtime"] = operating_point(curve, self.thresholds[k])
+            points["recall_target"] = threshold_for_recall(curve, self.recall_target)
+            points["precision_floor"] = threshold_for_precision(curve, self.precision_floor)
+            out.append(points)
+        return out
 
     def summary(self) -> dict:
         """Plain numbers for logs, checkpoints and JSON."""
@@ -57,6 +100,19 @@ class EvalResult:
             "coco_map50": self.coco_map50,
             **{f"ap50/{n}": a for n, a in zip(self.class_names, self.ap50, strict=True)},
         }
+
+
+def runtime_thresholds(
+    names: Sequence[str], conf: float = DETECTION_CONFIDENCE, obstacle: float = OBSTACLE_CONFIDENCE
+) -> tuple[float, ...]:
+    """The runtime's threshold of each class named ``names`` with the default class roles:
+    ``obstacle`` for the obstacles, ``conf`` for the target (and for every class of names the
+    roles cannot map), as ``strawpick.runtime.detector.class_thresholds`` resolves them."""
+    try:
+        roles = class_roles(names)
+    except ClassRolesError:
+        return tuple(float(conf) for _ in names)
+    return tuple(float(obstacle if k in roles.obstacles else conf) for k in range(len(names)))
 
 
 def to_original_pixels(
@@ -127,8 +183,13 @@ def evaluate(
     conf_thresh: float = EVAL_CONFIDENCE,
     nms_iou: float = NMS_IOU,
     confusion_conf: float = DETECTION_CONFIDENCE,
+    obstacle_conf: float = OBSTACLE_CONFIDENCE,
+    recall_target: float = RECALL_TARGET,
+    precision_floor: float = PRECISION_FLOOR,
 ) -> tuple[EvalResult, list[Detections]]:
-    """AP@0.5 per class, mAP@0.5:0.95 (pycocotools), confusion and PR curves on ``tds``."""
+    """AP@0.5 per class, mAP@0.5:0.95 (pycocotools), confusion and PR curves on ``tds``, and
+    the operating points at the runtime's thresholds (``confusion_conf`` for the target,
+    ``obstacle_conf`` for the obstacles), at ``recall_target`` and at ``precision_floor``."""
     dets = predict(model, heads, tds, device, conf_thresh, nms_iou)
     truths = ground_truth(tds)
     names = tds.ds.class_names
@@ -138,7 +199,20 @@ def evaluate(
     map50 = float(np.mean(valid)) if valid else float("nan")
     map50_95, coco50 = coco_map(dets, truths, len(names))
     confusion = confusion_matrix(dets, truths, len(names), confusion_conf)
-    return EvalResult(names, ap50, map50, map50_95, coco50, confusion, curves), dets
+    thresholds = runtime_thresholds(names, confusion_conf, obstacle_conf)
+    result = EvalResult(
+        names,
+        ap50,
+        map50,
+        map50_95,
+        coco50,
+        confusion,
+        curves,
+        thresholds,
+        recall_target,
+        precision_floor,
+    )
+    return result, dets
 
 
 def usefulness_warnings(result: EvalResult, confusion_conf: float) -> list[str]:
@@ -165,6 +239,33 @@ def usefulness_warnings(result: EvalResult, confusion_conf: float) -> list[str]:
     return out
 
 
+def _point_label(result: EvalResult, key: str) -> str:
+    if key == "recall_target":
+        return f"recall >= {100 * result.recall_target:.0f}%"
+    if key == "precision_floor":
+        return f"precision >= {100 * result.precision_floor:.0f}%"
+    return key
+
+
+def operating_point_lines(result: EvalResult) -> list[str]:
+    """The table ``strawpick eval detector`` prints: one row per class and operating point
+    (at the class's runtime threshold, at the threshold reaching the recall target, at the
+    highest recall over the precision floor)."""
+    lines = [f"{'class':<12} {'operating point':<16} {'thresh':>6} {'recall':>7} {'precision':>9}"]
+    for name, points in zip(result.class_names, result.operating_points(), strict=True):
+        for key, p in points.items():
+            label = _point_label(result, key)
+            if p is None:
+                lines.append(f"{name:<12} {label:<16} not reached on this curve")
+                continue
+            lines.append(
+                f"{name:<12} {label:<16} {p.threshold:>6.2f} {100 * p.recall:>6.1f}% "
+                f"{100 * p.precision:>8.1f}%  ({p.true_positives} of {p.n_truth} boxes, "
+                f"{p.detections} detections)"
+            )
+    return lines
+
+
 def write_eval_outputs(
     result: EvalResult,
     dets: Sequence[Detections],
@@ -180,6 +281,12 @@ def write_eval_outputs(
         "confusion": result.confusion.tolist(),
         "confusion_labels": [*names, "none"],
         "ap_method": "VOC all-point interpolation, IoU >= 0.5",
+        "recall_target": result.recall_target,
+        "precision_floor": result.precision_floor,
+        "operating_points": {
+            name: {k: (p.as_dict() if p is not None else None) for k, p in points.items()}
+            for name, points in zip(names, result.operating_points(), strict=True)
+        },
     }
     paths = {"metrics": out / "metrics.json", "detections": out / "detections.json"}
     paths["metrics"].write_text(json.dumps(metrics, indent=2))
@@ -197,7 +304,11 @@ def write_eval_outputs(
             )
     paths["detections"].write_text(json.dumps(records))
     if plot:
-        paths["pr_curves"] = plot_pr_curves(result.curves, names, out / "pr_curves.png")
+        marks = [
+            [(_point_label(result, k), p) for k, p in pts.items() if p is not None]
+            for pts in result.operating_points()
+        ]
+        paths["pr_curves"] = plot_pr_curves(result.curves, names, out / "pr_curves.png", marks)
     return paths
 
 
@@ -223,6 +334,15 @@ def eval_detector(config: EvalConfig) -> tuple[EvalResult, dict[str, Path]]:
     net_wh = (config.width or cfg.net.width, config.height or cfg.net.height)
     tds = build.eval_dataset(ds, cfg, net_wh)
     result, dets = evaluate(
-        model, model.heads, tds, device, config.conf_thresh, config.nms_iou, config.confusion_conf
+        model,
+        model.heads,
+        tds,
+        device,
+        config.conf_thresh,
+        config.nms_iou,
+        config.confusion_conf,
+        config.obstacle_conf,
+        config.recall_target,
+        config.precision_floor,
     )
     return result, write_eval_outputs(result, dets, tds, Path(config.out))
