@@ -104,14 +104,7 @@ def test_strawpick_detect_thresholds():
         DetectOptions(class_conf=(0.7, math.nan))
 
 
-def _detector(path, names):
-    from onnx import TensorProto, helper, save
-
-    x = helper.make_tensor_value_info("images", TensorProto.FLOAT, [1, 3, 8, 8])
-    y = helper.make_tensor_value_info("out", TensorProto.FLOAT, [1, 3, 8, 8])
-    graph = helper.make_graph([helper.make_node("Identity", ["images"], ["out"])], "g", [x], [y])
-    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 18)])
-    model.ir_version = 9
+def _detector(tiny_onnx, path, names):
     meta = ModelMeta(
         kind="detector",
         input_width=8,
@@ -121,15 +114,13 @@ def _detector(path, names):
         heads=(HeadMeta(((10.0, 14.0),), 8),),
         model_version="1.0",
     )
-    helper.set_model_props(model, meta.to_props())
-    save(model, str(path))
-    return path
+    return tiny_onnx(path, meta)
 
 
-def test_the_bundle_carries_the_thresholds_and_prints_them(tmp_path, capsys):
+def test_the_bundle_carries_the_thresholds_and_prints_them(tmp_path, capsys, tiny_onnx):
     from strawpick.cli import main
 
-    det = _detector(tmp_path / "det.onnx", ("unripe", "ripe"))
+    det = _detector(tiny_onnx, tmp_path / "det.onnx", ("unripe", "ripe"))
     calib = save_extrinsic(make_transform(np.eye(3), [0.0, 0.0, 0.5]), tmp_path / "calib.yaml")
     config = PerceptionConfig(detector=DetectorConfig(conf_threshold=0.65, obstacle_threshold=0.3))
     perception = save_yaml(config, tmp_path / "p.yaml")
@@ -145,7 +136,7 @@ def test_the_bundle_carries_the_thresholds_and_prints_them(tmp_path, capsys):
     out = capsys.readouterr().out
     assert rc == 0 and "thresholds: 'unripe' 0.3, 'ripe' 0.65" in out
     # a picking config that names other classes: its obstacles get the obstacle threshold
-    det2 = _detector(tmp_path / "det2.onnx", ("red", "green"))
+    det2 = _detector(tiny_onnx, tmp_path / "det2.onnx", ("red", "green"))
     picking = save_yaml(
         PickingConfig(target_class="red", obstacle_classes=("green",)), tmp_path / "pick.yaml"
     )

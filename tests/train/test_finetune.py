@@ -12,6 +12,7 @@ import pytest
 
 from strawpick import cli
 from strawpick.config import ConfigError
+from strawpick.constants import OBSTACLE_CONFIDENCE
 from strawpick.datasets import DetectionSet, read_dataset
 from strawpick.runtime.calibration import save_extrinsic
 from strawpick.train.detector.build import load_data, mix_in
@@ -77,5 +78,9 @@ def test_finetune_flow_from_an_export_to_a_bundle(
     assert cli.main([*export_args, "--out", str(onnx), "--allow-empty"]) == 0
     save_extrinsic(np.eye(4), tmp_path / "calib.yaml")
     bundle = ["export", "bundle", "--detector", str(onnx), "--out", str(tmp_path / "bundle")]
+    capsys.readouterr()
     assert cli.main([*bundle, "--calibration", str(tmp_path / "calib.yaml")]) == 0
     assert (tmp_path / "bundle").is_dir()
+    printed = capsys.readouterr().out
+    assert "classes: picks class 0 'ripe'; obstacles: class 1 'unripe'" in printed
+    assert f"thresholds: 'ripe' 0.7, 'unripe' {OBSTACLE_CONFIDENCE:.3g}" in printed
