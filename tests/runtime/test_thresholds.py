@@ -10,6 +10,7 @@ import torch
 
 from strawpick.config import ConfigError, from_mapping, save_yaml
 from strawpick.constants import DETECTION_CONFIDENCE, OBSTACLE_CONFIDENCE
+from strawpick.errors import UsageError
 from strawpick.export.bundle import make_bundle
 from strawpick.geometry import make_transform
 from strawpick.models.cli import class_conf
@@ -102,6 +103,9 @@ def test_strawpick_detect_thresholds():
     assert class_conf(("berry", "leaf"), 0.6, 0.3) == {"berry": 0.6, "leaf": 0.6}
     with pytest.raises(ValueError, match="class_conf"):
         DetectOptions(class_conf=(0.7, math.nan))
+    for conf, obstacle, flag in ((math.nan, 0.3, "--conf"), (0.7, 1.2, "--obstacle-conf")):
+        with pytest.raises(UsageError, match=f"{flag} .*: a score threshold is in"):
+            class_conf(("ripe", "unripe"), conf, obstacle)
 
 
 def _detector(tiny_onnx, path, names):
