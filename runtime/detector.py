@@ -103,7 +103,7 @@ def class_thresholds(
     return out
 
 
-def describe_thresholds(names: Sequence[str], thresholds: Sequence[float]) -> str:
+def describe_thresholds(names: Sequence[str], thresholds: Sequence[float] | np.ndarray) -> str:
     """One line: ``thresholds: 'ripe' 0.7, 'unripe' 0.4``."""
     pairs = ", ".join(f"{n!r} {float(t):.3g}" for n, t in zip(names, thresholds, strict=True))
     return f"thresholds: {pairs}"
