@@ -215,7 +215,7 @@ def _texture_berry(rng: np.random.Generator, img: np.ndarray, mask: np.ndarray) 
 
 def _motion_kernel(rng: np.random.Generator) -> np.ndarray:
     length = int(rng.integers(3, 12))
-    k = np.zeros((length, length), np.float32)
+    k: np.ndarray = np.zeros((length, length), np.float32)
     k[length // 2, :] = 1.0
     rot = cv2.getRotationMatrix2D(((length - 1) / 2, (length - 1) / 2), rng.uniform(0, 180), 1.0)
     k = cv2.warpAffine(k, rot, (length, length))
@@ -234,7 +234,7 @@ def apply(
     JPEG quality to write it with (None: the dataset's own). ``surroundings``: geom ids of the
     tunnel, floor and gutter; ``fruits``: the berries' fruit geom ids."""
     fires = {f: draw.fires(rng, f) for f in ("background", "texture", "colour", "blur", "noise")}
-    img = rgb.astype(np.float32)
+    img: np.ndarray = rgb.astype(np.float32)
     h, w = segmentation.shape
     if fires["background"]:
         bg = (segmentation == -1) | np.isin(segmentation, list(surroundings))
