@@ -125,6 +125,52 @@ class ControlConfig:
             )
 
 
+#: hybrid_plus's failure recoveries (:mod:`strawpick.runtime.control.recovery`), by name.
+RECOVERIES: tuple[str, ...] = ("pushed_up", "captured")
+
+
+@dataclass(frozen=True)
+class RecoveryConfig:
+    """hybrid_plus's failure detection and recovery (docs/planner.md, "Recoveries"), from the
+    robot's own IR sensors and views only. Each recovery is switched on by its flag (an
+    ablation turns one off), bounded by its tries per pick, and all of them together by
+    ``max_time`` seconds per pick (then the pick goes on as hybrid would).
+
+    pushed_up: in stage 3, the tip has risen ``pushed_up_travel`` above the target's top (as
+    seen when stage 3 began) and the upper IR sensor has not seen the berry past the cutter:
+    the berry rides on the fingers. Lower ``pushed_up_drop`` under the target's bottom, wait
+    ``settle_s``, look again and separate again (stages 2 and 3 re-planned).
+    captured: before cutting, the lower IR sensor sees a berry while the target is seen
+    outside the ring (``ring_margin`` beyond r_gri), or another berry's box is seen in the ring:
+    open wide, lower ``pushed_up_drop`` under the target's bottom, wait, re-open, separate
+    again.
+    """
+
+    pushed_up: bool = True
+    captured: bool = True
+    pushed_up_tries: int = spec(2, lo=0, hi=10, help="pushed-up recoveries per pick")
+    captured_tries: int = spec(2, lo=0, hi=10, help="captured-obstacle recoveries per pick")
+    max_time: float = spec(12.0, unit="s", lo=0.0, hi=120.0, help="all recoveries of a pick")
+    pushed_up_travel: float = spec(
+        0.06, unit="m", lo=0.005, hi=0.3, help="rise above the target's top that should cut"
+    )
+    pushed_up_drop: float = spec(
+        0.02, unit="m", lo=0.0, hi=0.2, help="lower the tip this far under the target's bottom"
+    )
+    ring_margin: float = spec(0.005, unit="m", lo=0.0, hi=0.05, help="outside r_gri + this")
+    settle_s: float = spec(0.5, unit="s", lo=0.0, hi=5.0, help="wait after lowering")
+
+    def __post_init__(self) -> None:
+        check_range(self)
+
+    def without(self, names: tuple[str, ...]) -> RecoveryConfig:
+        """This config with the recoveries ``names`` switched off."""
+        for n in names:
+            if n not in RECOVERIES:
+                raise ConfigError(f"RecoveryConfig: unknown recovery {n!r}; known {RECOVERIES}")
+        return replace(self, **dict.fromkeys(names, False))
+
+
 @dataclass(frozen=True)
 class PickingConfig:
     """Everything a pick needs: which policy, the gripper, the planner, the control, the arm.
@@ -141,6 +187,7 @@ class PickingConfig:
     gripper: GripperConfig = field(default_factory=GripperConfig)
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     control: ControlConfig = field(default_factory=ControlConfig)
+    recovery: RecoveryConfig = field(default_factory=RecoveryConfig)  # hybrid_plus only
     scara: ScaraConfig = field(default_factory=ScaraConfig)
     selection: SelectionOrder = "fewest_obstacles"
     home: tuple[float, float, float] = spec(
@@ -167,6 +214,34 @@ def planner_for(cfg: PickingConfig) -> PlannerConfig:
     if cfg.planner.obstacle_extent is not None:
         return cfg.planner
     return replace(cfg.planner, obstacle_extent=cfg.method == "hybrid_plus")
+
+
+def parse_method_label(label: str) -> tuple[Method, tuple[str, ...]]:
+    """(method, recoveries switched off) of an evaluation label: a method name, or hybrid_plus
+    with ``-no_<recovery>`` suffixes (``hybrid_plus-no_pushed_up``; ``-no_recovery`` for all),
+    the ablations of :data:`RECOVERIES`. Raises ConfigError naming the bad part."""
+    name, *parts = label.split("-")
+    if name not in METHODS:
+        raise ConfigError(f"method {label!r}: {name!r} is not one of {METHODS}")
+    off: list[str] = []
+    for part in parts:
+        rec = part.removeprefix("no_")
+        if name != "hybrid_plus" or not part.startswith("no_"):
+            raise ConfigError(f"method {label!r}: only hybrid_plus takes -no_<recovery> parts")
+        if rec == "recovery":
+            off.extend(RECOVERIES)
+        elif rec in RECOVERIES:
+            off.append(rec)
+        else:
+            raise ConfigError(f"method {label!r}: unknown recovery {rec!r}; known {RECOVERIES}")
+    return name, tuple(dict.fromkeys(off))  # type: ignore[return-value]
+
+
+def config_for_label(label: str, base: PickingConfig) -> PickingConfig:
+    """``base`` with the method and the recoveries of the label :func:`parse_method_label`
+    reads."""
+    method, off = parse_method_label(label)
+    return replace(base, method=method, recovery=base.recovery.without(off))
 
 
 def load_picking_config(path: str | Path) -> PickingConfig:

@@ -316,7 +316,7 @@ def _pick(ep: _Episode, track_id: int | None) -> tuple[dict[str, Any], list[dict
         ep.rec.events.append("episode_timeout")
         return {"outcome": "episode_timeout", "reason": str(exc)}, []
     ep.rec.events.extend([result.outcome, *(e["name"] for e in result.events)])
-    keep = ("outcome", "stage", "reason", "rounds", "duration_s")
+    keep = ("outcome", "stage", "reason", "rounds", "duration_s", "recoveries")
     return {k: v for k, v in result.to_dict().items() if k in keep}, result.plans
 
 

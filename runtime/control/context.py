@@ -16,6 +16,7 @@ import numpy as np
 from strawpick.runtime.control.eyes import Eyes
 from strawpick.runtime.control.motion import Motion, SensorWatch
 from strawpick.runtime.control.picklog import PickLog, jsonable
+from strawpick.runtime.control.recovery import RecoveryLedger
 from strawpick.runtime.hardware import PerceptionSource, Robot
 from strawpick.runtime.picking_config import PickingConfig, planner_for
 
@@ -61,6 +62,7 @@ class PickResult:
     events: list[dict[str, Any]]
     duration_s: float
     log: PickLog = field(repr=False)
+    recoveries: list[dict[str, Any]] = field(default_factory=list)
 
     @property
     def success(self) -> bool:
@@ -91,6 +93,7 @@ class PickResult:
             "plans": jsonable(self.plans),
             "events": jsonable(self.events),
             "duration_s": round(self.duration_s, 6),
+            "recoveries": jsonable(self.recoveries),
             "stage_times": {k: list(v) for k, v in self.stage_times().items()},
         }
 
@@ -115,6 +118,7 @@ class PickContext:
         self.berry_seen = False  # the lower IR sensor has seen a berry in this pick
         self.blind_rounds = 0  # rounds of stages 2-3 before it did
         self.retreat_z: float | None = None
+        self.recovery = RecoveryLedger(cfg.recovery, self.log, robot.clock)
 
     def enter(self, stage: str) -> None:
         self.stage = self.motion.stage = self.eyes.stage = stage

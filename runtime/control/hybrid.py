@@ -17,7 +17,11 @@
 it re-checks the bottom layer and pushes again when an obstacle has moved in (failure 4, "one
 push"); it servos to a constant-velocity prediction of the target over the perception latency
 (failure 3, "latency"); it servos the drag (A -> B) to a target re-planned from the newest
-obstacles and plans with the obstacles' extents (failure 8, "inaccurate drag").
+obstacles and plans with the obstacles' extents (failure 8, "inaccurate drag"). In stage 3 it
+detects a berry pushed up on the fingers (failure 2) and, before cutting, a wrongly captured
+obstacle, from its IR sensors and views (:mod:`strawpick.runtime.control.recovery`), and
+answers each by lowering, looking again and separating again, bounded by
+``PickingConfig.recovery``.
 
 ``hybrid_single_look`` is hybrid planned from its first look only (the ablation that separates
 re-perception from the planner).
@@ -35,6 +39,12 @@ from strawpick.runtime.control.context import PickAbort, PickContext
 from strawpick.runtime.control.eyes import View
 from strawpick.runtime.control.motion import SensorWatch
 from strawpick.runtime.control.policy import Policy
+from strawpick.runtime.control.recovery import (
+    Recover,
+    RingPath,
+    captured_reason,
+    pushed_up_reason,
+)
 from strawpick.runtime.planning.plan import DragPush, Stage1Plan
 from strawpick.runtime.planning.push import low_point, plan_stage1
 from strawpick.runtime.planning.stages import plan_central_rounds, plan_top_round
@@ -189,6 +199,10 @@ class HybridPlus(Hybrid):
 
     name = "hybrid_plus"
 
+    def __init__(self) -> None:
+        self.start_box: Box3D | None = None  # the target as the current stage-3 try began
+        self.path = RingPath()  # the obstacles the rising ring passes (captured check)
+
     def target_of(self, ctx: PickContext, view: View) -> Box3D:
         c = ctx.cfg.control
         # ahead of the frame's grab by the perception latency, and at least to now (a view
@@ -215,6 +229,94 @@ class HybridPlus(Hybrid):
             ctx.motion.move_to(ctx.clip_z(ctx.motion.tip() - drop), "repush_down")
             ctx.motion.move_to(ctx.clip_z(plan.P0 - drop), "repush_below")
             self.push_and_open(ctx, plan)
+
+    # --- failure detection and recovery (stage 3) ---------------------------------------
+
+    def stage3(self, ctx: PickContext) -> None:
+        """hybrid's stage 3, watched for a pushed-up berry (while rising) and a wrongly
+        captured obstacle (before the cut); each answered by :meth:`recover` while the
+        recovery config allows it, after which stage 3 runs again."""
+        while True:
+            assert ctx.eyes.view is not None  # stage 1 looked
+            self.start_box = ctx.eyes.view.target  # the target as stage 3 begins
+            try:
+                super().stage3(ctx)
+            except Recover as pushed_up:
+                self.recover(ctx, pushed_up)
+                continue
+            captured = self.captured(ctx)
+            if captured is None:
+                return
+            self.recover(ctx, captured)
+
+    def look(self, ctx: PickContext) -> View:
+        """A fresh look that also keeps the ring's path (:class:`RingPath`) from stage 2 on."""
+        view = ctx.eyes.look()
+        if ctx.stage in ("stage2", "stage3") and ctx.recovery.enabled("captured"):
+            self.path.update(ctx.motion.tip(), view, self.ring_radius(ctx))
+        return view
+
+    def ring_radius(self, ctx: PickContext) -> float:
+        return ctx.cfg.gripper.r_gri + ctx.cfg.recovery.ring_margin
+
+    def before_rise(self, ctx: PickContext) -> None:
+        ledger, rc = ctx.recovery, ctx.cfg.recovery
+        if not ledger.enabled("pushed_up"):
+            return
+        tip = ctx.motion.tip()
+        assert self.start_box is not None  # set as stage 3 began
+        reason = pushed_up_reason(tip, self.start_box.top_z, False, rc.pushed_up_travel)
+        if reason is None:
+            return
+        if ledger.allowed("pushed_up"):
+            raise Recover("pushed_up", reason)
+        ledger.declined(ctx.stage, "pushed_up", reason)  # rise further, as hybrid does
+
+    def captured(self, ctx: PickContext) -> Recover | None:
+        """A fresh look before the cut: is something other than the target in the gripper?"""
+        ledger = ctx.recovery
+        if not ledger.enabled("captured"):
+            return None
+        ring = self.ring_radius(ctx)
+        tip = ctx.motion.tip()
+        state = ctx.robot.gripper.state()
+        inside = state.berry_inside or state.passed_cutter
+        reason = None
+        for _ in range(2):  # a berry the camera missed once is not yet gone: a second look
+            view = self.look(ctx)
+            vanished = self.path.vanished(tip, view, ring)
+            reason = captured_reason(tip, view, ring, inside, vanished)
+            if reason is None or not vanished:
+                break
+        if reason is None:
+            return None
+        if not ledger.allowed("captured"):
+            ledger.declined(ctx.stage, "captured", reason)
+            return None
+        return Recover("captured", reason)
+
+    def recover(self, ctx: PickContext, failure: Recover) -> None:
+        """Lower (wide open for a captured berry, so it drops out) under the target's bottom,
+        wait for the berries to settle, and separate again: stage 2 re-planned from a fresh
+        look (stage 3 follows in :meth:`stage3`)."""
+        rc, ledger = ctx.cfg.recovery, ctx.recovery
+        tip = ctx.motion.tip()
+        assert self.start_box is not None  # set as stage 3 began
+        ledger.begin(ctx.stage, failure.kind, failure.reason, tip)
+        try:
+            release = failure.kind == "captured"
+            if release:
+                ctx.motion.open(wide=True)
+            z = min(float(tip[2]), self.start_box.bottom_z - rc.pushed_up_drop)
+            ctx.motion.move_to(ctx.clip_z(np.array([tip[0], tip[1], z])), "recover_down")
+            ctx.robot.clock.sleep(rc.settle_s)
+            if release:
+                ctx.motion.open(wide=False)
+            ctx.watch = SensorWatch()  # the readings before the recovery no longer hold
+            self.path = RingPath()
+            self.stage2(ctx)
+        finally:
+            ledger.end(ctx.stage, failure.kind)
 
     def run_round(self, ctx: PickContext, rnd: DragPush, view: View, z_done: float) -> SensorWatch:
         """The drag closed loop: A open loop (a vertical move); B servoed to the drag target

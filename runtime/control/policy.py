@@ -32,6 +32,10 @@ class Policy:
         """Called before every look-and-move round of stages 2 and 3 (and every stage-3 rise);
         the baselines have no round limit."""
 
+    def before_rise(self, ctx: PickContext) -> None:
+        """Called before every stage-3 rise of :meth:`rise_until_cut` once the berry has not
+        passed the cutter (hybrid_plus detects a pushed-up berry here)."""
+
     # --- shared steps ------------------------------------------------------------------------
 
     def pre_approach(self, ctx: PickContext, first: np.ndarray) -> None:
@@ -57,6 +61,7 @@ class Policy:
         for _ in range(ctx.cfg.control.max_rounds_stage3):
             if self.passed_cutter(ctx):
                 return
+            self.before_rise(ctx)
             tip = ctx.motion.tip()
             if tip[2] >= ctx.z_max() - 1e-4:
                 break

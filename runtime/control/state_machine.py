@@ -109,6 +109,7 @@ def pick(
         events=ctx.log.events(),
         duration_s=float(robot.clock.now() - t0),
         log=ctx.log,
+        recoveries=list(ctx.recovery.history),
     )
     if config.log_path is not None:
         ctx.log.add("result", **result.to_dict())
