@@ -15,8 +15,9 @@ import sys
 from pathlib import Path
 
 from strawpick.cli import Command
+from strawpick.config import ConfigError
 from strawpick.errors import UsageError
-from strawpick.runtime.picking_config import METHODS
+from strawpick.runtime.picking_config import METHODS, parse_method_label
 from strawpick.sim_eval.parallel import BACKENDS
 from strawpick.sim_eval.suites import PERCEPTIONS, available_suites
 
@@ -31,7 +32,8 @@ def _configure(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--methods",
         default=",".join(METHODS),
-        help=f"comma-separated, among {', '.join(METHODS)} (default: all)",
+        help=f"comma-separated, among {', '.join(METHODS)} (default: all); hybrid_plus takes "
+        "ablation suffixes: hybrid_plus-no_pushed_up, -no_captured, -no_recovery",
     )
     p.add_argument("--perception", choices=PERCEPTIONS, default="oracle")
     p.add_argument("--model", default=None, help="ONNX bundle for --perception model")
@@ -46,9 +48,13 @@ def _configure(p: argparse.ArgumentParser) -> None:
 
 def _run(args: argparse.Namespace) -> int:
     methods = tuple(m.strip() for m in args.methods.split(",") if m.strip())
-    unknown = [m for m in methods if m not in METHODS]
-    if unknown or not methods:
-        raise UsageError(f"--methods: unknown {unknown}; choose among {', '.join(METHODS)}")
+    if not methods:
+        raise UsageError(f"--methods: none given; choose among {', '.join(METHODS)}")
+    for m in methods:
+        try:
+            parse_method_label(m)
+        except ConfigError as exc:
+            raise UsageError(f"--methods: {exc}") from None
     if args.perception == "model" and not args.model:
         raise UsageError("--perception model needs --model (an exported ONNX bundle)")
     if args.episodes is not None and args.episodes < 1:

@@ -13,6 +13,9 @@ behind it. Table 1's stage rows count only episodes that reached the stage with 
 obstacle in its layer; before separation, detachment and the whole process count every episode
 that reached them.
 Cycle times are means over successes and over failures (simulation seconds).
+The recoveries (hybrid_plus's, :mod:`strawpick.runtime.control.recovery`) count, per method and
+kind, the attempts in which the robot ran one, its tries, and how many of those attempts the
+judge then counted a success, with the failure reasons of the rest.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from strawpick.runtime.picking_config import RECOVERIES
 from strawpick.sim_eval.judge import LAYERS, REASONS, STAGE_LAYER, STEPS
 from strawpick.sim_eval.stats import paired_cell, wilson_interval
 
@@ -95,6 +99,35 @@ def table2(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     return out
 
 
+def recoveries(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """Per recovery kind: ``fired`` (attempts in which the robot ran it at least once),
+    ``tries`` (all its runs), ``then_succeeded`` (a rate cell over the attempts it fired in:
+    the pick was then judged a success) and ``failed`` (reason -> count for the others)."""
+    out: dict[str, Any] = {}
+    judged = _judged(records)
+    for kind in RECOVERIES:
+        fired: list[Mapping[str, Any]] = []
+        tries = 0
+        for r in judged:
+            n = sum(1 for x in (r.get("pick") or {}).get("recoveries") or [] if x["kind"] == kind)
+            if n:
+                fired.append(r)
+                tries += n
+        ok = sum(1 for r in fired if r["outcome"]["success"])
+        failed: dict[str, int] = {}
+        for r in fired:
+            if not r["outcome"]["success"]:
+                key = str(r["outcome"]["reason"])
+                failed[key] = failed.get(key, 0) + 1
+        out[kind] = {
+            "fired": len(fired),
+            "tries": tries,
+            "then_succeeded": rate_cell(ok, len(fired)),
+            "failed": failed,
+        }
+    return out
+
+
 def by_obstacles(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     """Whole-process success against the number of obstacles in each layer: layer -> count ->
     rate cell."""
@@ -160,6 +193,7 @@ def build_report(records: Sequence[Mapping[str, Any]], meta: Mapping[str, Any]) 
             "table2": table2(rec),
             "by_obstacles": by_obstacles(rec),
             "accuracy": accuracy(rec),
+            "recoveries": recoveries(rec),
         }
     return {
         "version": REPORT_VERSION,
@@ -213,6 +247,10 @@ def validate_report(report: Mapping[str, Any]) -> None:
             total = sum(v["k"] for v in t2["reasons"].values())
             if total != t2["n"]:
                 raise ValueError(f"report.methods.{m}.table2.{step}: {total} reasons != {t2['n']}")
+        for kind, cell in (body.get("recoveries") or {}).items():
+            k, n = cell["then_succeeded"]["k"], cell["fired"]
+            if not 0 <= k <= n <= cell["tries"] or n > body["episodes"]:
+                raise ValueError(f"report.methods.{m}.recoveries.{kind}: bad counts {cell}")
     for row in report.get("paired", []):
         counts = row["both"] + row["only_a"] + row["only_b"] + row["neither"]
         if counts != row["n"] or not 0.0 <= row["mcnemar_p"] <= 1.0:
@@ -273,6 +311,7 @@ def render_markdown(report: Mapping[str, Any]) -> str:
                 v = per[m]["table2"][step]["reasons"].get(key)
                 cells.append(f"{100 * v['share']:.1f}% ({v['k']})" if v else "")
             lines.append(f"| {REASONS[key]} | " + " | ".join(cells) + " |")
+    lines += ["", *render_recoveries(per, methods, head)]
     lines += ["", *render_paired(report.get("paired") or [])]
     lines += ["", "## Positional accuracy (planned P1 vs true tip)", "", head]
     for cls in ("ripe", "unripe"):
@@ -282,6 +321,31 @@ def render_markdown(report: Mapping[str, Any]) -> str:
             cells.append("n/a" if not a["n"] else f"mean {1000 * a['mean_m']:.1f} mm (n={a['n']})")
         lines.append(f"| {cls} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
+
+
+def render_recoveries(per: Mapping[str, Any], methods: Sequence[str], head: str) -> list[str]:
+    """The recoveries as Markdown lines: per kind, how often it fired and how often the pick
+    then succeeded (the failure reasons of the rest)."""
+    lines = [
+        "## Recoveries: attempts they fired in (tries), then judged a success",
+        "",
+        head,
+    ]
+    for kind in RECOVERIES:
+        cells = []
+        for m in methods:
+            c = (per[m].get("recoveries") or {}).get(kind)
+            if not c or not c["fired"]:
+                cells.append("0")
+                continue
+            ok = c["then_succeeded"]
+            failed = ", ".join(f"{k} {v}" for k, v in sorted(c["failed"].items()))
+            cells.append(
+                f"{c['fired']} ({c['tries']} tries), {ok['k']} succeeded"
+                + (f"; failed: {failed}" if failed else "")
+            )
+        lines.append(f"| {kind} | " + " | ".join(cells) + " |")
+    return lines
 
 
 def render_paired(rows: Sequence[Mapping[str, Any]]) -> list[str]:

@@ -27,7 +27,7 @@ from strawpick.config import save_yaml
 from strawpick.runtime.control.stream import LatencyStream
 from strawpick.runtime.hardware import Robot
 from strawpick.runtime.picking_config import GripperConfig as PickGripper
-from strawpick.runtime.picking_config import Method, PickingConfig
+from strawpick.runtime.picking_config import PickingConfig, config_for_label
 from strawpick.runtime.planning.layers import layer_geometry, layer_of
 from strawpick.runtime.safety import guarded_robot
 from strawpick.sim_eval.judge import judge
@@ -276,10 +276,10 @@ def _setup(task: EpisodeTask, frames: list[np.ndarray] | None = None) -> _Episod
     suite = task.suite
     world = _world(task, suite)
     target = int(world.scenario.target)
-    cfg = PickingConfig(
-        method=cast(Method, task.method),  # one of METHODS: EpisodeTask checks it
-        gripper=PickGripper(r_gri=world.cfg.gripper.r_gri),
-        scara=world.cfg.scara,
+    # the task's method label: a method, or hybrid_plus with recoveries off (an ablation)
+    cfg = config_for_label(
+        task.method,
+        PickingConfig(gripper=PickGripper(r_gri=world.cfg.gripper.r_gri), scara=world.cfg.scara),
     )
     slot = _Slot()
     rec = cast(Recorder, slot)  # the wrappers see the recorder of the pick in progress

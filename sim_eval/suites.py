@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from strawpick.config import ConfigError, check_range, load_yaml, spec, to_mapping
-from strawpick.runtime.picking_config import METHODS
+from strawpick.runtime.picking_config import METHODS, parse_method_label
 from strawpick.sim_eval.disturbance import DisturbanceConfig
 from strawpick.sim_eval.judge import JudgeConfig
 from strawpick.sim_eval.scenario import KINDS, ScenarioConfig
@@ -96,8 +96,10 @@ class SuiteConfig:
         if any(w < 0 for w in self.mix.values()) or sum(self.mix.values()) <= 0:
             raise ConfigError(f"SuiteConfig.mix: weights must be >= 0, not all 0: {self.mix}")
         for m in self.methods:
-            if m not in METHODS:
-                raise ConfigError(f"SuiteConfig.methods: {m!r} is not one of {METHODS}")
+            try:
+                parse_method_label(m)  # a method, or hybrid_plus with recoveries off
+            except ConfigError as exc:
+                raise ConfigError(f"SuiteConfig.methods: {exc}") from None
         if self.perception not in PERCEPTIONS:
             raise ConfigError(f"SuiteConfig.perception: {self.perception!r} not in {PERCEPTIONS}")
 
@@ -164,8 +166,10 @@ class EpisodeTask:
     model: str | None = None
 
     def __post_init__(self) -> None:
-        if self.method not in METHODS:
-            raise ConfigError(f"EpisodeTask {self.id}: method {self.method!r} not in {METHODS}")
+        try:
+            parse_method_label(self.method)
+        except ConfigError as exc:
+            raise ConfigError(f"EpisodeTask {self.id}: {exc}") from None
         if self.perception not in PERCEPTIONS:
             raise ConfigError(
                 f"EpisodeTask {self.id}: perception {self.perception!r} not in {PERCEPTIONS}"
