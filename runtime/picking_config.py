@@ -141,9 +141,12 @@ class RecoveryConfig:
     the berry rides on the fingers. Lower ``pushed_up_drop`` under the target's bottom, wait
     ``settle_s``, look again and separate again (stages 2 and 3 re-planned).
     captured: before cutting, the lower IR sensor sees a berry while the target is seen
-    outside the ring (``ring_margin`` beyond r_gri), or another berry's box is seen in the ring:
-    open wide, lower ``pushed_up_drop`` under the target's bottom, wait, re-open, separate
-    again.
+    outside the ring (``ring_margin`` beyond r_gri), another berry's box is seen in the ring,
+    or an obstacle that lay in the ring's path vanished as the ring passed it: open wide,
+    lower ``pushed_up_drop`` under the target's bottom, wait, re-open, separate again.
+    After each recovery the planner drags farther (``k_central`` and ``k_top`` +
+    ``drag_gain``, the central cap at most the top's) with a wider risk circle (``delta`` +
+    ``delta_gain``) for the rest of the pick: the same drag again would meet the same failure.
     """
 
     pushed_up: bool = True
@@ -159,6 +162,8 @@ class RecoveryConfig:
     )
     ring_margin: float = spec(0.005, unit="m", lo=0.0, hi=0.05, help="outside r_gri + this")
     settle_s: float = spec(0.5, unit="s", lo=0.0, hi=5.0, help="wait after lowering")
+    drag_gain: float = spec(1.0, lo=0.0, hi=3.0, help="each recovery: k_central, k_top + this")
+    delta_gain: float = spec(0.005, unit="m", lo=0.0, hi=0.03, help="each recovery: delta + this")
 
     def __post_init__(self) -> None:
         check_range(self)

@@ -44,6 +44,7 @@ from strawpick.runtime.control.recovery import (
     RingPath,
     captured_reason,
     pushed_up_reason,
+    widened,
 )
 from strawpick.runtime.planning.plan import DragPush, Stage1Plan
 from strawpick.runtime.planning.push import low_point, plan_stage1
@@ -314,6 +315,9 @@ class HybridPlus(Hybrid):
                 ctx.motion.open(wide=False)
             ctx.watch = SensorWatch()  # the readings before the recovery no longer hold
             self.path = RingPath()
+            # the same drag again would capture the same berry: drag farther and keep a
+            # wider berth from here on
+            ctx.planner = widened(ctx.planner, rc.drag_gain, rc.delta_gain)
             self.stage2(ctx)
         finally:
             ledger.end(ctx.stage, failure.kind)

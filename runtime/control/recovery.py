@@ -25,7 +25,7 @@ as a ``recovery`` event (``recovery``: the kind, ``n``: the try, ``reason``) and
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
 import numpy as np
@@ -33,7 +33,7 @@ import numpy as np
 from strawpick.runtime.control.eyes import View
 from strawpick.runtime.control.picklog import PickLog
 from strawpick.runtime.hardware import Clock
-from strawpick.runtime.picking_config import RECOVERIES, RecoveryConfig
+from strawpick.runtime.picking_config import RECOVERIES, PlannerConfig, RecoveryConfig
 from strawpick.types import Box3D
 
 
@@ -134,6 +134,24 @@ def captured_reason(
         c = np.round(vanished[0].center, 3).tolist()
         return f"an obstacle in the ring's path, last seen at {c}, vanished as the ring passed it"
     return None
+
+
+def widened(planner: PlannerConfig, drag_gain: float, delta_gain: float) -> PlannerConfig:
+    """The planner after a recovery: drag caps ``k_central`` and ``k_top`` raised by
+    ``drag_gain`` and the risk tolerance ``delta`` by ``delta_gain`` [m], each kept inside its
+    field's accepted range."""
+    hi = {f.name: f.metadata.get("hi") for f in fields(PlannerConfig)}
+
+    def up(name: str, gain: float) -> float:
+        value, limit = float(getattr(planner, name)) + gain, hi[name]
+        return value if limit is None else min(value, float(limit))
+
+    return replace(
+        planner,
+        k_central=up("k_central", drag_gain),
+        k_top=up("k_top", drag_gain),
+        delta=up("delta", delta_gain),
+    )
 
 
 class RecoveryLedger:
