@@ -16,7 +16,7 @@ from strawpick.runtime.control.picklog import read_jsonl
 from strawpick.runtime.control.state_machine import harvest, pick
 from strawpick.runtime.control.stream import LatencyStream
 from strawpick.runtime.hardware import GripperState, JointState, Robot
-from strawpick.runtime.picking_config import ControlConfig, PickingConfig
+from strawpick.runtime.picking_config import ControlConfig, PickingConfig, RecoveryConfig
 from strawpick.runtime.planning.stages import plan_scene
 from strawpick.types import Berry3D, Box3D, Snapshot
 
@@ -510,6 +510,8 @@ def test_hybrid_single_look_looks_once_and_picks_with_hybrids_planner():
     assert rounds and all({"A", "B", "C", "D"} <= set(p) for p in rounds)
     hybrid = run(World(TARGET, list(obstacles)), "hybrid")
     assert sum(x["kind"] == "snapshot" for x in hybrid.log.records) > 3
+
+
 def test_a_driver_reading_nan_velocities_gets_no_command_the_pick_ends_refused():
     """The servo's limiting starts from the measured velocity: the guard in front of every
     driver refuses the NaN command that follows, stops the arm, and the pick ends there."""
@@ -529,3 +531,153 @@ def test_a_driver_reading_nan_velocities_gets_no_command_the_pick_ends_refused()
     assert not world.violations
     assert r.outcome == "refused" and "non-finite velocity" in r.reason
     assert "arm_refused" in names(r) and "retreat_failed" not in names(r)
+
+
+# --- the recoveries on the scripted fake world ------------------------------------------------
+
+
+@dataclass
+class StickyWorld(World):
+    """A berry that sticks to the fingers once inside: it rides up with the tip (its top 5 mm
+    under it, so it never passes the cutter) until the gripper goes back under where its
+    bottom hung, ``sticks`` times; then it hangs and enters as any berry."""
+
+    sticks: int = 1
+    hanging: Box3D | None = None
+    stuck: bool = False
+
+    def step(self, dt):
+        super().step(dt)
+        tip = self.tip()
+        if self.hanging is None:
+            self.hanging = self.target
+        if self.stuck and tip[2] < self.hanging.bottom_z:
+            self.stuck, self.target = False, self.hanging  # lowered: it drops back
+        ride = self.inside() and tip[2] > self.hanging.top_z - 0.005
+        if not self.stuck and self.sticks > 0 and ride:
+            self.stuck, self.sticks = True, self.sticks - 1
+        if self.stuck:
+            c = np.array([tip[0], tip[1], tip[2] - 0.005 - self.hanging.size[2] / 2])
+            self.target = Box3D(c, self.hanging.size)
+
+
+def run_seen(world, method, perception, **cfg):
+    robot = Robot(FakeArm(world), FakeGripper(world), None, FakeClock(world), np.eye(4))
+    result = pick(robot, perception, 1, PickingConfig(method=method, scara=SCARA, **cfg))
+    assert not world.violations, world.violations[:3]
+    return result
+
+
+def recoveries(result, name="recovery"):
+    return [(e["recovery"], e["n"]) for e in result.events if e["name"] == name]
+
+
+def test_a_berry_pushed_up_once_is_lowered_re_looked_and_picked():
+    r = run(StickyWorld(TARGET, [], sticks=1), "hybrid_plus")
+    assert r.outcome == "picked", r.reason
+    assert recoveries(r) == [("pushed_up", 1)] and recoveries(r, "recovered") == [("pushed_up", 1)]
+    (event,) = [e for e in r.events if e["name"] == "recovery"]
+    assert event["tip"][2] >= TARGET.top_z + RecoveryConfig().pushed_up_travel - 1e-6
+    assert (
+        r.recoveries[0]["kind"] == "pushed_up" and "without the berry" in r.recoveries[0]["reason"]
+    )
+    # hybrid rises on with the berry on its fingers to the arm's limit
+    h = run(StickyWorld(TARGET, [], sticks=1), "hybrid")
+    assert h.outcome == "arm_limit" and recoveries(h) == []
+
+
+def test_pushed_up_recovery_is_bounded_in_tries_and_time_and_can_be_switched_off():
+    r = run(StickyWorld(TARGET, [], sticks=99), "hybrid_plus")
+    assert recoveries(r) == [("pushed_up", 1), ("pushed_up", 2)]  # pushed_up_tries = 2
+    assert "recovery_declined" in names(r) and r.outcome == "arm_limit"
+    short = run(
+        StickyWorld(TARGET, [], sticks=99), "hybrid_plus", recovery=RecoveryConfig(max_time=0.5)
+    )
+    assert recoveries(short) == [("pushed_up", 1)]  # the first took more than 0.5 s
+    off = run(
+        StickyWorld(TARGET, [], sticks=1), "hybrid_plus", recovery=RecoveryConfig(pushed_up=False)
+    )
+    assert recoveries(off) == [] and off.outcome == "arm_limit"
+
+
+def test_an_ordinary_pick_runs_no_recovery():
+    obstacles = [berry(-0.015, 0.0, 0.1475), berry(-0.020, 0.005, 0.185), berry(0.0, 0.02, 0.225)]
+    r = run(World(TARGET, obstacles), "hybrid_plus")
+    assert r.outcome == "picked" and recoveries(r) == [] and "recovery_declined" not in names(r)
+    assert RecoveryConfig().pushed_up_travel > CUTTER
+
+
+@dataclass
+class SwallowingWorld(World):
+    """Obstacle 0 is swallowed when the ring, within 32 mm of it, rises past its centre (a
+    drag that fell short), ``swallows`` times: it then rides in the cavity, 20 mm under the
+    tip, until the fingers open wide and the tip goes under its bottom (it drops back)."""
+
+    swallows: int = 1
+    hanging: Box3D | None = None
+    held: bool = False
+
+    def step(self, dt):
+        super().step(dt)
+        tip = self.tip()
+        if self.hanging is None:
+            self.hanging = self.obstacles[0]
+        if self.held and self.opening > 0.02 and tip[2] < self.hanging.bottom_z:
+            self.held = False
+        d = float(np.hypot(*(tip[:2] - self.hanging.center[:2])))
+        rising_past = self.hanging.center[2] < tip[2] < self.hanging.top_z + 0.01
+        if not self.held and self.swallows > 0 and self.opening > 0 and d < 0.032 and rising_past:
+            self.held, self.swallows = True, self.swallows - 1
+        self.obstacles[0] = (
+            Box3D(tip - np.array([0.0, 0.0, 0.02]), self.hanging.size)
+            if self.held
+            else self.hanging
+        )
+
+
+class HidingPerception(FakePerception):
+    """The camera cannot see into the gripper: a held obstacle is not in the snapshot."""
+
+    def snapshot(self):
+        snap = super().snapshot()
+        if not self.w.held:
+            return snap
+        kept = tuple(b for b in snap.obstacles if b.box is not self.w.obstacles[0])
+        berries = tuple(b for b in snap.berries if b.box is not self.w.obstacles[0])
+        return Snapshot(snap.timestamp, berries, target=snap.target, obstacles=kept)
+
+
+def swallowing(swallows):
+    # central obstacle 20 mm off the axis, held by the ring's rise (the fake does not drag it)
+    world = SwallowingWorld(TARGET, [berry(-0.020, 0.0, 0.185)], swallows=swallows)
+    return world, HidingPerception(world)
+
+
+def test_a_swallowed_obstacle_is_released_and_the_target_picked_without_it():
+    world, eyes = swallowing(1)
+    r = run_seen(world, "hybrid_plus", eyes)
+    assert recoveries(r) == [("captured", 1)], names(r)
+    assert "vanished as the ring passed it" in r.recoveries[0]["reason"]
+    assert r.outcome == "picked" and not world.held  # cut with nothing else in the gripper
+    wide = [tip for wide, tip in world.opens if wide]
+    assert wide and wide[0][2] > TARGET.top_z  # released where it was caught, then lowered
+    h_world, h_eyes = swallowing(1)
+    h = run_seen(h_world, "hybrid", h_eyes)
+    assert h.outcome == "picked" and h_world.held  # hybrid cuts with the obstacle inside
+
+
+def test_captured_recovery_is_bounded_and_can_be_switched_off():
+    world, eyes = swallowing(99)
+    r = run_seen(world, "hybrid_plus", eyes)
+    assert recoveries(r) == [("captured", 1), ("captured", 2)]  # captured_tries = 2
+    assert "recovery_declined" in names(r) and world.held
+    world, eyes = swallowing(1)
+    off = run_seen(world, "hybrid_plus", eyes, recovery=RecoveryConfig(captured=False))
+    assert recoveries(off) == [] and world.held
+    # with the recovery off no extra look is taken before the cut
+    on_world, on_eyes = swallowing(0)
+    on = run_seen(on_world, "hybrid_plus", on_eyes)
+    off_world, off_eyes = swallowing(0)
+    off0 = run_seen(off_world, "hybrid_plus", off_eyes, recovery=RecoveryConfig(captured=False))
+    snaps = [sum(x["kind"] == "snapshot" for x in res.log.records) for res in (on, off0)]
+    assert snaps[0] == snaps[1] + 1 and recoveries(on) == []
