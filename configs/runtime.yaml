@@ -45,6 +45,18 @@ control:
   predict_window: 6
   predict_horizon: 0.12
   predict_max_shift: 0.03
+recovery:                 # hybrid_plus only; see docs/planner.md, "Recoveries"
+  pushed_up: true         # stage 3: not past the cutter after the expected rise -> lower, retry
+  captured: true          # before the cut: another berry in the gripper -> release, retry
+  pushed_up_tries: 2
+  captured_tries: 2
+  max_time: 12.0          # s, all recoveries of one pick
+  pushed_up_travel: 0.06  # rise above the target's top by which the berry must pass the cutter
+  pushed_up_drop: 0.02    # lower the tip this far under the target's bottom
+  ring_margin: 0.005      # a target seen beyond r_gri + this is outside the ring
+  settle_s: 0.5
+  drag_gain: 1.0          # each recovery: k_central, k_top + this
+  delta_gain: 0.005       # each recovery: delta + this
 scara:
   l1: 0.25
   l2: 0.20

@@ -8,7 +8,9 @@ fields:
   action ``drag_push`` or ``rise``), ``passed_layer``, ``ir`` (a change of the gripper's IR
   readings: ``berry_inside``, ``passed_cutter``, the tip), ``target_lost``, ``target_found``,
   ``refused`` (an unreachable goal), ``timeout``, ``skip``, ``arm_limit``, ``cut``,
-  ``pick_ended`` (outcome, reason), ``retreat_failed``.
+  ``pick_ended`` (outcome, reason), ``retreat_failed``; hybrid_plus's ``recovery``
+  (``recovery``: the kind, ``n``, ``reason``, ``tip``), ``recovered`` (``duration_s``) and
+  ``recovery_declined`` (:mod:`strawpick.runtime.control.recovery`).
 - ``snapshot``: ``timestamp``, ``target`` or null, ``stale``, ``obstacles``, ``latency``;
   the target and each obstacle a berry record (:mod:`strawpick.runtime.records`:
   ``center_m``, ``size_m``, ``cls``, ``track_id``, ``score``, ``box_xyxy``).

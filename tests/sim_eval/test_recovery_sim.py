@@ -1,0 +1,41 @@
+"""hybrid_plus's captured-obstacle recovery in the MuJoCo world: on a cluster scene where the
+ring swallows an obstacle, the robot sees it (from its own sensors and views), releases it and
+picks the target clean, where the same method with the recovery off cuts with the obstacle in
+the gripper. The scene is the cluster suite's episode 17 (seeded); if a change to the world
+moves that capture elsewhere, pick another episode where hybrid_plus-no_captured fails on a
+captured obstacle."""
+
+import pytest
+
+pytest.importorskip("mujoco")
+
+from strawpick.sim_eval.report import build_report  # noqa: E402
+from strawpick.sim_eval.runner import run_episode  # noqa: E402
+from strawpick.sim_eval.suites import episode_tasks, load_suite  # noqa: E402
+
+SCENE = 17
+
+
+@pytest.fixture(scope="module")
+def records():
+    methods = ("hybrid_plus", "hybrid_plus-no_captured")
+    tasks = episode_tasks(load_suite("cluster"), methods, "oracle", episodes=SCENE + 1)
+    return {t.method: run_episode(t) for t in tasks if t.index == SCENE}
+
+
+@pytest.mark.slow
+def test_a_swallowed_obstacle_is_seen_released_and_the_target_picked(records):
+    off = records["hybrid_plus-no_captured"]
+    assert off["error"] is None and not off["outcome"]["success"]
+    assert off["outcome"]["detail"].startswith("captured berry")  # the judge's ground truth
+    assert off["pick"]["recoveries"] == []
+    on = records["hybrid_plus"]
+    assert on["error"] is None
+    kinds = [x["kind"] for x in on["pick"]["recoveries"]]
+    assert kinds and set(kinds) == {"captured"}
+    assert "recovery" in on["trace"]["events"] and "recovered" in on["trace"]["events"]
+    assert on["outcome"]["success"], on["outcome"]
+    report = build_report(list(records.values()), {"methods": list(records)})
+    cell = report["methods"]["hybrid_plus"]["recoveries"]["captured"]
+    assert cell["fired"] == 1 and cell["then_succeeded"]["k"] == 1
+    assert report["methods"]["hybrid_plus-no_captured"]["recoveries"]["captured"]["fired"] == 0
