@@ -280,7 +280,7 @@ class HybridPlus(Hybrid):
             return None
         ring = self.ring_radius(ctx)
         tip = ctx.motion.tip()
-        state = ctx.robot.gripper.state()
+        state = ctx.motion.poll(SensorWatch())
         inside = state.berry_inside or state.passed_cutter
         reason = None
         for _ in range(2):  # a berry the camera missed once is not yet gone: a second look
