@@ -90,9 +90,7 @@ class RingPath:
 
     def update(self, tip: np.ndarray, view: View, ring_radius: float) -> None:
         gone = [e for e in self.entries if not _seen(e, view.obstacles, self.match)]
-        ahead = [
-            b for b in view.obstacles if _near_axis(b, tip, ring_radius) and b.top_z > tip[2]
-        ]
+        ahead = [b for b in view.obstacles if _near_axis(b, tip, ring_radius) and b.top_z > tip[2]]
         self.entries = gone + ahead
 
     def vanished(self, tip: np.ndarray, view: View, ring_radius: float) -> list[Box3D]:
