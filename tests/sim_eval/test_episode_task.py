@@ -50,3 +50,19 @@ def test_a_crashed_typed_task_keeps_its_plain_data(tmp_path):
     assert record["task"]["scene_seed"] == t.scene_seed and record["task"]["method"] == "direct"
     (again,) = run_tasks(_fails, [t], tmp_path / "e.jsonl", progress=False)
     assert again["error"] and again["task"] == t.to_json()
+
+
+def test_ablation_labels_are_methods_of_a_run_and_bad_ones_are_refused(tmp_path, capsys):
+    from strawpick.cli import main
+
+    suite = load_suite("smoke")
+    tasks = episode_tasks(suite, ["hybrid_plus", "hybrid_plus-no_captured"], "oracle", episodes=1)
+    assert [t.method for t in tasks] == ["hybrid_plus", "hybrid_plus-no_captured"]
+    with pytest.raises(ConfigError, match="unknown recovery 'wind'"):
+        replace(tasks[0], method="hybrid_plus-no_wind")
+    with pytest.raises(ConfigError, match="SuiteConfig.methods: method 'hybrid-no_captured'"):
+        SuiteConfig(methods=("hybrid-no_captured",))
+    argv = ["sim", "eval", "--suite", "smoke", "--methods", "hybrid_plus-no_wind"]
+    assert main([*argv, "--out", str(tmp_path / "run")]) == 2
+    assert "unknown recovery 'wind'" in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()

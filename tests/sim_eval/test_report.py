@@ -96,3 +96,31 @@ def test_malformed_reports_are_refused():
     with pytest.raises(ValueError, match="version"):
         validate_report({"version": 0})
     assert "direct" in render_markdown(build_report([_rec(0, "direct")], {"suite": "s"}))
+
+
+def test_recoveries_count_attempts_tries_and_the_picks_that_then_succeeded():
+    from strawpick.sim_eval.report import recoveries
+
+    def rec(success, reason, kinds):
+        recs = [{"kind": k, "n": 1, "reason": "why", "t": 0.0} for k in kinds]
+        return {"outcome": {"success": success, "reason": reason}, "pick": {"recoveries": recs}}
+
+    records = [
+        rec(True, None, ["captured"]),
+        rec(False, "difficult", ["captured", "captured"]),
+        rec(False, "undetected", ["captured", "pushed_up"]),
+        rec(True, None, []),
+        rec(False, "target_undetected", ["captured"]),  # not an attempt
+        {"outcome": None, "error": "crash"},
+    ]
+    out = recoveries(records)
+    cap, up = out["captured"], out["pushed_up"]
+    assert (cap["fired"], cap["tries"], cap["then_succeeded"]["k"]) == (3, 4, 1)
+    assert cap["then_succeeded"]["n"] == 3
+    assert cap["failed"] == {"difficult": 1, "undetected": 1}
+    assert (up["fired"], up["tries"], up["then_succeeded"]["k"], up["failed"]) == (
+        1,
+        1,
+        0,
+        {"undetected": 1},
+    )
