@@ -18,13 +18,18 @@ DETECTION_CONFIDENCE = 0.7
 #: Score an obstacle class's detection needs on the robot (every class of
 #: ``PickingConfig.obstacle_classes``, "unripe"); the target class keeps DETECTION_CONFIDENCE.
 #: Lower because an obstacle the detector misses is captured with the target, while a false
-#: obstacle only costs a push. Chosen on the shipped model's PR curve of held-out synthetic
-#: scenes (``strawpick eval detector`` of models/zoo's .weights at 256 x 256 on
+#: obstacle only costs a push. Chosen on the PR curve of the previous shipped model
+#: (``zoo-2026.12-2``) on held-out synthetic scenes (``strawpick eval detector`` at 256 x 256 on
 #: ``data synth --images 120 --sequences 0 --no-reid --seed 1000``; docs/perception.md,
 #: "Per-class thresholds"): the rule is the highest threshold whose unripe recall reaches
-#: RECALL_TARGET, else the one of the highest recall at PRECISION_FLOOR. That curve ends at
-#: 51.5% recall, so the floor chose: 0.19 keeps 27.2% of the unripe berries (97 of 357) at
-#: 95.1% precision, where 0.7 kept 9.8% (35); no unripe detection over it lies on a ripe one.
+#: RECALL_TARGET, else the one of the highest recall at PRECISION_FLOOR. That curve ended at
+#: 51.5% recall, so the floor chose: 0.19 kept 27.2% of the unripe berries (97 of 357) at
+#: 95.1% precision, where 0.7 kept 9.8% (35). On the current model's curve
+#: (``zoo-2026.12-3``) the rule reaches the 80% target at 0.13 (80.1%, 77.3% precision); 0.19
+#: stays: with the previous model, unripe boxes under it started to land on ripe detections
+#: (per-class NMS does not suppress across classes; not rechecked for this model), and the
+#: simulated suites were measured at 0.19: 78.4% recall
+#: (280 of 357) at 80.5% precision (models/zoo/MODEL_CARD.md).
 OBSTACLE_CONFIDENCE = 0.19
 
 #: The recall of each class at which ``strawpick eval detector`` reports the threshold that

@@ -156,3 +156,10 @@ def test_trainer_warns_of_unowned_anchors_before_training():
     assert line.startswith("at 256x256, anchor 0 (10x14)") and "100.0% of the boxes" in line
     assert _anchor_warnings(parse_cfg(_tiny_with_masks("0,1,2")), ds, (256, 256)) == []
     assert _anchor_warnings(parse_cfg(_tiny_with_masks("1,2,3")), ds, (416, 416)) == []
+
+
+def test_bundled_tiny_cfg_owns_every_anchor():
+    """The shipped cfg puts every anchor in a mask (darknet's tiny quirk is fixed there)."""
+    cfg = parse_cfg(cfg_path("yolov4-tiny-strawberry").read_text())
+    owned = sorted(a for y in cfg.yolo_layers for a in y.mask)
+    assert owned == list(range(cfg.yolo_layers[0].num))
