@@ -114,3 +114,25 @@ def write_tiny_onnx(path: Path, meta) -> Path:
 def tiny_onnx():
     """:func:`write_tiny_onnx`, for tests in other folders."""
     return write_tiny_onnx
+
+
+def write_tiny_detector(path: Path, names: tuple[str, ...]) -> Path:
+    """:func:`write_tiny_onnx` with 8 x 8 raw-head detector metadata naming classes ``names``."""
+    from strawpick.runtime.onnx_meta import HeadMeta, ModelMeta
+
+    meta = ModelMeta(
+        kind="detector",
+        input_width=8,
+        input_height=8,
+        output="raw",
+        class_names=names,
+        heads=(HeadMeta(((10.0, 14.0),), 8),),
+        model_version="1.0",
+    )
+    return write_tiny_onnx(path, meta)
+
+
+@pytest.fixture(scope="session")
+def tiny_detector():
+    """:func:`write_tiny_detector`, for tests in other folders."""
+    return write_tiny_detector

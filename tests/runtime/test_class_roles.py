@@ -9,16 +9,13 @@ import pathlib
 import sys
 
 import numpy as np
-import onnx
 import pytest
-from onnx import TensorProto, helper
 
 from strawpick.config import ConfigError, save_yaml
 from strawpick.export.bundle import make_bundle
 from strawpick.runtime.bundle import BundleError, load_bundle
 from strawpick.runtime.calibration import save_extrinsic
 from strawpick.runtime.class_roles import ClassRolesError, class_roles
-from strawpick.runtime.onnx_meta import HeadMeta, ModelMeta
 from strawpick.runtime.perception import PerceptionConfig, PerceptionLoop
 from strawpick.runtime.picking_config import PickingConfig
 from strawpick.runtime.tracking.tracker import TrackerConfig
@@ -128,40 +125,18 @@ def test_the_loop_refuses_names_it_cannot_map_and_a_contradicting_index():
 # --- the bundle -------------------------------------------------------------------------------
 
 
-def _detector(tmp_path, names):
-    """A one-node ONNX graph carrying detector metadata with class ``names``."""
-    x = helper.make_tensor_value_info("images", TensorProto.FLOAT, [1, 3, 8, 8])
-    y = helper.make_tensor_value_info("out", TensorProto.FLOAT, [1, 3, 8, 8])
-    graph = helper.make_graph([helper.make_node("Identity", ["images"], ["out"])], "g", [x], [y])
-    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 18)])
-    model.ir_version = 9
-    meta = ModelMeta(
-        kind="detector",
-        input_width=8,
-        input_height=8,
-        output="raw",
-        class_names=names,
-        heads=(HeadMeta(((10.0, 14.0),), 8),),
-        model_version="1.0",
-    )
-    helper.set_model_props(model, meta.to_props())
-    path = tmp_path / "det.onnx"
-    onnx.save(model, str(path))
-    return path
-
-
-def test_a_bundle_says_which_class_it_picks(tmp_path):
-    det = _detector(tmp_path, ("unripe", "ripe"))
+def test_a_bundle_says_which_class_it_picks(tmp_path, tiny_detector):
+    det = tiny_detector(tmp_path / "det.onnx", ("unripe", "ripe"))
     calib = save_extrinsic(CAM_TO_ARM, tmp_path / "calib.yaml")
     bundle = make_bundle(tmp_path / "bundle", det, calib)
     assert bundle.roles.target == 1 and bundle.roles.names == ("unripe", "ripe")
     assert load_bundle(bundle.folder).roles.describe().startswith("picks class 1 'ripe'")
 
 
-def test_export_bundle_prints_the_class_it_picks(tmp_path, capsys):
+def test_export_bundle_prints_the_class_it_picks(tmp_path, capsys, tiny_detector):
     from strawpick.cli import main
 
-    det = _detector(tmp_path, ("unripe", "ripe"))
+    det = tiny_detector(tmp_path / "det.onnx", ("unripe", "ripe"))
     calib = save_extrinsic(CAM_TO_ARM, tmp_path / "calib.yaml")
     rc = main(
         ["export", "bundle", "--detector", str(det), "--calibration", str(calib),
@@ -179,8 +154,10 @@ def test_export_bundle_prints_the_class_it_picks(tmp_path, capsys):
         (("red", "green"), {}, "no class is named 'ripe'"),
     ],
 )
-def test_a_bundle_whose_names_cannot_be_mapped_is_refused(tmp_path, names, picking, match):
-    det = _detector(tmp_path, names)
+def test_a_bundle_whose_names_cannot_be_mapped_is_refused(
+    tmp_path, names, picking, match, tiny_detector
+):
+    det = tiny_detector(tmp_path / "det.onnx", names)
     calib = save_extrinsic(CAM_TO_ARM, tmp_path / "calib.yaml")
     with pytest.raises(BundleError, match=match) as info:
         make_bundle(tmp_path / "bundle", det, calib)
@@ -188,8 +165,8 @@ def test_a_bundle_whose_names_cannot_be_mapped_is_refused(tmp_path, names, picki
     assert not (tmp_path / "bundle").exists()  # refused before anything was written
 
 
-def test_the_picking_config_names_the_classes(tmp_path):
-    det = _detector(tmp_path, ("red", "green"))
+def test_the_picking_config_names_the_classes(tmp_path, tiny_detector):
+    det = tiny_detector(tmp_path / "det.onnx", ("red", "green"))
     calib = save_extrinsic(CAM_TO_ARM, tmp_path / "calib.yaml")
     picking = save_yaml(
         PickingConfig(target_class="red", obstacle_classes=("green",)), tmp_path / "pick.yaml"
@@ -198,8 +175,8 @@ def test_the_picking_config_names_the_classes(tmp_path):
     assert bundle.roles.target == 0 and bundle.roles.target_name == "red"
 
 
-def test_a_bundle_whose_perception_index_contradicts_the_names_is_refused(tmp_path):
-    det = _detector(tmp_path, ("unripe", "ripe"))
+def test_a_bundle_whose_perception_index_contradicts_the_names_is_refused(tmp_path, tiny_detector):
+    det = tiny_detector(tmp_path / "det.onnx", ("unripe", "ripe"))
     calib = save_extrinsic(CAM_TO_ARM, tmp_path / "calib.yaml")
     bundle = make_bundle(tmp_path / "bundle", det, calib)
     save_yaml(PerceptionConfig(ripe_class=0), bundle.folder / "perception.yaml")
@@ -210,9 +187,9 @@ def test_a_bundle_whose_perception_index_contradicts_the_names_is_refused(tmp_pa
         load_bundle(bundle.folder)
 
 
-def test_a_bundle_with_a_nan_picking_config_is_not_verified(tmp_path):
+def test_a_bundle_with_a_nan_picking_config_is_not_verified(tmp_path, tiny_detector):
     """Case 1 of the fail-safe issue: ``gain: .nan`` made a bundle that called itself verified."""
-    det = _detector(tmp_path, ("ripe", "unripe"))
+    det = tiny_detector(tmp_path / "det.onnx", ("ripe", "unripe"))
     calib = save_extrinsic(CAM_TO_ARM, tmp_path / "calib.yaml")
     picking = tmp_path / "picking.yaml"
     picking.write_text("control:\n  gain: .nan\n")

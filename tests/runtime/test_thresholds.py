@@ -20,7 +20,6 @@ from strawpick.runtime.calibration import save_extrinsic
 from strawpick.runtime.class_roles import ClassRolesError, class_roles
 from strawpick.runtime.decode import select_detections
 from strawpick.runtime.detector import DetectorConfig, class_thresholds, describe_thresholds
-from strawpick.runtime.onnx_meta import HeadMeta, ModelMeta
 from strawpick.runtime.perception import PerceptionConfig
 from strawpick.runtime.picking_config import PickingConfig
 
@@ -108,23 +107,10 @@ def test_strawpick_detect_thresholds():
             class_conf(("ripe", "unripe"), conf, obstacle)
 
 
-def _detector(tiny_onnx, path, names):
-    meta = ModelMeta(
-        kind="detector",
-        input_width=8,
-        input_height=8,
-        output="raw",
-        class_names=names,
-        heads=(HeadMeta(((10.0, 14.0),), 8),),
-        model_version="1.0",
-    )
-    return tiny_onnx(path, meta)
-
-
-def test_the_bundle_carries_the_thresholds_and_prints_them(tmp_path, capsys, tiny_onnx):
+def test_the_bundle_carries_the_thresholds_and_prints_them(tmp_path, capsys, tiny_detector):
     from strawpick.cli import main
 
-    det = _detector(tiny_onnx, tmp_path / "det.onnx", ("unripe", "ripe"))
+    det = tiny_detector(tmp_path / "det.onnx", ("unripe", "ripe"))
     calib = save_extrinsic(make_transform(np.eye(3), [0.0, 0.0, 0.5]), tmp_path / "calib.yaml")
     config = PerceptionConfig(detector=DetectorConfig(conf_threshold=0.65, obstacle_threshold=0.3))
     perception = save_yaml(config, tmp_path / "p.yaml")
@@ -140,7 +126,7 @@ def test_the_bundle_carries_the_thresholds_and_prints_them(tmp_path, capsys, tin
     out = capsys.readouterr().out
     assert rc == 0 and "thresholds: 'unripe' 0.3, 'ripe' 0.65" in out
     # a picking config that names other classes: its obstacles get the obstacle threshold
-    det2 = _detector(tiny_onnx, tmp_path / "det2.onnx", ("red", "green"))
+    det2 = tiny_detector(tmp_path / "det2.onnx", ("red", "green"))
     picking = save_yaml(
         PickingConfig(target_class="red", obstacle_classes=("green",)), tmp_path / "pick.yaml"
     )
