@@ -170,16 +170,12 @@ def _scenes(cfg: SynthConfig) -> Iterator[tuple[int, np.random.Generator, str]]:
         yield scene, rng, KINDS[scene % len(KINDS)]
 
 
-def _randomise(
-    draw: dr.Draw, drng: np.random.Generator, world: World, frame: Labelled
-) -> tuple[Labelled, int | None]:
-    """The wide domain's image-space factors on one labelled frame (boxes unchanged)."""
+def _geom_ids(world: World) -> tuple[set[int], list[int]]:
+    """The geom ids of the surroundings (tunnel, floor, gutter) and of every berry's fruit."""
     model = world.model
     names = {model.geom(i).name: i for i in range(model.ngeom)}
     surroundings = {names[n] for n in dr.SURROUNDINGS if n in names}
-    fruits = [names[f"berry{b}_fruit"] for b in world.berry_ids]
-    color, quality = dr.apply(draw, drng, frame.color, frame.segmentation, surroundings, fruits)
-    return replace(frame, color=color), quality
+    return surroundings, [names[f"berry{b}_fruit"] for b in world.berry_ids]
 
 
 def write_detection(
@@ -196,12 +192,16 @@ def write_detection(
         drng = np.random.default_rng([cfg.seed, 3, scene])
         world = _world(rng, kind, cfg.seed * 100_003 + scene, cfg.camera_jitter, wide, drng)
         camera = SimCamera(world, rng)
+        surroundings, fruits = _geom_ids(world) if wide is not None else (set(), [])
         for f in range(min(cfg.frames_per_scene, cfg.images - len(samples))):
             world.run(float(rng.uniform(0.1, 0.5)))
             frame = render_labelled(world, camera)
             quality = None
-            if wide is not None:
-                frame, quality = _randomise(wide, drng, world, frame)
+            if wide is not None:  # image-space factors; boxes unchanged
+                color, quality = dr.apply(
+                    wide, drng, frame.color, frame.segmentation, surroundings, fruits
+                )
+                frame = replace(frame, color=color)
             image = f"images/{scene:05d}_{f:02d}.jpg"
             _write_image(staging / image, frame.color, quality or cfg.jpeg_quality)
             if cfg.masks:
