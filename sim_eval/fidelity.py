@@ -8,7 +8,7 @@ actually runs against the reference each figure is meant to match.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -356,6 +356,76 @@ def truss_kick(seconds: float = 3.0) -> tuple[np.ndarray, np.ndarray, np.ndarray
     return np.array(times), np.array(a), np.array(b)
 
 
+@dataclass(frozen=True)
+class DisturbanceResponse:
+    """How far the target of one cluster scene moves under the suites' strongest gust and
+    shake (docs/simulation.md, "Wind and shake"), beside the quasi-static reference."""
+
+    seed: int
+    gust_force: float  # [N] the gust's drag on the target
+    gust_static: float  # [m] the target alone as a pendulum from its node, static deflection
+    rest_peak: float  # [m] the same, undisturbed (what settling leaves)
+    gust_peak: float  # [m] the target's largest horizontal displacement with the gust
+    shake_peak: float  # [m] the target's largest displacement relative to the arm's base
+
+
+def disturbance_response(
+    seed: int,
+    speed: float = 2.0,
+    duration: float = 3.0,
+    amplitude: float = 0.003,
+    hz: float = 3.0,
+    seconds: float = 4.0,
+) -> DisturbanceResponse:
+    """The target of the settled ``cluster`` scene ``seed``: a gust of ``speed`` [m/s] along x
+    for ``duration`` [s] on every berry (each with its own drag,
+    :func:`~strawpick.sim_eval.disturbance.drag_force`), and separately the platform shaking
+    ``amplitude`` [m] at ``hz`` along x; each the largest horizontal displacement over
+    ``seconds`` from where the target hung at time 0. The robot's base does not move, so the
+    displacement in the world is the one relative to the arm. ``gust_static`` is the
+    reference a reader can check by hand: the target and its pedicel as a rigid pendulum about
+    its branch node (:func:`pedicel_pendulum`) deflects L F / (m g L + k) x L under a steady
+    force F at its centre (small angles); the node itself also moves, because the gust blows on
+    the whole truss."""
+    from dataclasses import replace
+
+    from strawpick.sim_eval import scenario as S
+    from strawpick.sim_eval.disturbance import drag_force
+
+    base = S.generate("cluster", seed)
+    wind = []
+    for b in base.berries:
+        force = drag_force(speed, b.width, b.length)
+        wind.append((0.2, b.id, (force, 0.0, 0.0), duration))
+    gusty = replace(base, disturbances=replace(base.disturbances, wind=tuple(wind)))
+    target = base.target
+
+    def peak(scn: S.Scenario) -> tuple[World, float]:
+        # the largest horizontal displacement of the target over ``seconds``
+        world = World(scn)
+        start = world.berry_pose(target)[0][:2].copy()
+        most = 0.0
+        for _ in range(int(round(seconds / world.timestep))):
+            world.step()
+            most = max(most, float(np.hypot(*(world.berry_pose(target)[0][:2] - start))))
+        return world, most
+
+    _, rest_peak = peak(base)
+    _, gust_peak = peak(gusty)
+    _, shake_peak = peak(S.with_shake(base, amplitude, hz))
+    spec_t = next(b for b in base.berries if b.id == target)
+    force = drag_force(speed, spec_t.width, spec_t.length)
+    still = World(base)
+    _, restoring, _ = pedicel_pendulum(still, target)
+    jnt = still.model.joint(f"ped{target}_0").id
+    lever = float(np.linalg.norm(still.data.xipos[still._body[target]] - still.data.xanchor[jnt]))
+    static = force * lever * lever / restoring
+    return DisturbanceResponse(seed, force, static, rest_peak, gust_peak, shake_peak)
+
+
+DISTURBANCE_SEEDS = (0, 1, 2, 3)
+
+
 def measure(quick: bool = False) -> list[Figure]:
     """Every figure of the report; ``quick`` measures two swing sizes and a shorter speed run."""
     from strawpick.sim_eval import scenario as S
@@ -404,8 +474,13 @@ def measure(quick: bool = False) -> list[Figure]:
     return figures
 
 
-def markdown(figures: list[Figure], plot: str | None) -> str:
-    """The report: one table row per figure, the plot (or why there is none)."""
+def markdown(
+    figures: list[Figure],
+    plot: str | None,
+    responses: Sequence[DisturbanceResponse] = (),
+) -> str:
+    """The report: one table row per figure, the plot (or why there is none), and the
+    disturbance responses (reported, no stated range: the field has no published figure)."""
     lines = [
         "# Simulated world: fidelity",
         "",
@@ -423,15 +498,37 @@ def markdown(figures: list[Figure], plot: str | None) -> str:
         if plot
         else "No plot: matplotlib is not installed in this environment."
     )
+    if responses:
+        lines += [
+            "",
+            "## Disturbance response (reported, no stated range)",
+            "",
+            "The target of `cluster` scenes under a 2 m/s gust of 3 s along x on every berry, and "
+            "with the platform shaking 3 mm at 3 Hz (the suites' strongest draws); the largest "
+            "horizontal displacement over 4 s. *Static* is the target alone as a rigid pendulum "
+            "about its branch node under the gust's steady drag: the node moves too, since the "
+            "gust blows on the whole truss.",
+            "",
+            "| scene | drag on the target | static, berry alone | undisturbed | gust | shake |",
+            "|---|---|---|---|---|---|",
+        ]
+        for r in responses:
+            lines.append(
+                f"| {r.seed} | {r.gust_force * 1e3:.2f} mN | {r.gust_static * 1e3:.2f} mm | "
+                f"{r.rest_peak * 1e3:.2f} mm | {r.gust_peak * 1e3:.2f} mm | "
+                f"{r.shake_peak * 1e3:.2f} mm |"
+            )
     return "\n".join(lines) + "\n"
 
 
 def write_report(out: str | Path, quick: bool = False) -> tuple[list[Figure], Path]:
     """Measure every figure and write ``out``/fidelity.md (and truss_kick.png with
-    matplotlib) -> (figures, the report's path)."""
+    matplotlib) -> (figures, the report's path). The disturbance responses are measured
+    unless ``quick``."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     figures = measure(quick)
+    responses = [] if quick else [disturbance_response(s) for s in DISTURBANCE_SEEDS]
     plot = None
     try:
         import matplotlib
@@ -455,5 +552,5 @@ def write_report(out: str | Path, quick: bool = False) -> tuple[list[Figure], Pa
         plt.close(fig)
         plot = "truss_kick.png"
     path = out / "fidelity.md"
-    path.write_text(markdown(figures, plot))
+    path.write_text(markdown(figures, plot, responses))
     return figures, path

@@ -70,3 +70,29 @@ def test_the_step_cost_check_compares_the_best_of_interleaved_runs(
 def test_real_time_factors_rejects_an_empty_measurement() -> None:
     with pytest.raises(ValueError, match="repeats >= 1"):
         real_time_factors(0.1, 0)
+
+
+def test_a_gust_and_a_shake_move_a_cluster_target_as_a_hanging_berry_would() -> None:
+    from strawpick.sim_eval.fidelity import disturbance_response
+
+    r = disturbance_response(0)
+    # a 2 m/s gust's drag on a 20-40 mm berry: 1/2 rho C_d A v^2 with A = pi/4 w l
+    assert 0.2e-3 < r.gust_force < 2e-3
+    assert r.rest_peak < 0.1e-3  # settled: nothing moves without a disturbance
+    # the gust deflects the target at least as its own pendulum would, and its node moves too,
+    # since the gust blows on the whole truss; a few millimetres at most
+    assert r.gust_static < r.gust_peak < 10 * r.gust_static
+    assert r.gust_peak > 5 * r.rest_peak
+    # shaken at 3 Hz, above a 50 mm pedicel's 2.2 Hz, the berry lags the platform: it moves
+    # relative to the arm, by the order of the 3 mm amplitude
+    assert 0.1 * 0.003 < r.shake_peak < 2 * 0.003
+
+
+def test_the_markdown_lists_the_disturbance_responses() -> None:
+    from strawpick.sim_eval.fidelity import DisturbanceResponse
+
+    r = DisturbanceResponse(3, 0.8e-3, 0.2e-3, 0.01e-3, 0.9e-3, 1.7e-3)
+    text = markdown([], None, [r])
+    assert "## Disturbance response" in text
+    assert "| 3 | 0.80 mN | 0.20 mm | 0.01 mm | 0.90 mm | 1.70 mm |" in text
+    assert "Disturbance response" not in markdown([], None)
