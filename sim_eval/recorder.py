@@ -73,8 +73,9 @@ class Recorder:
         self._speeds: deque[tuple[float, float]] = deque(maxlen=60)
         self._history: deque[tuple[float, np.ndarray]] = deque(maxlen=200)
         self._peak: Checkpoint | None = None
-        self._closes: list[tuple[float, dict[str, Checkpoint]]] = []
+        self._closes: list[tuple[float, float, dict[str, Checkpoint]]] = []
         self._peak_z = -np.inf
+        self.cut_at: float | None = None  # [s] the robot's detach command (set after the pick)
         self._next_traj = 0.0
         self.sample()
 
@@ -163,7 +164,7 @@ class Recorder:
             return
         tip_z = float(self.world.tip()[2])
         states = {n: self.state(n) for n in ("stage1", "stage2", "stage3")}
-        self._closes.append((tip_z, states))
+        self._closes.append((self.world.time, tip_z, states))
 
     def on_snapshot(self, snap: Snapshot) -> None:
         w = self.world
@@ -203,10 +204,19 @@ class Recorder:
         calibration_error: float,
         t_start: float,
         t_end: float,
+        cut_at: float | None = None,
     ) -> Trace:
-        """The trace. The stage-3 checkpoint is the last close at the highest tip reached
-        (within 10 mm); a checkpoint never reached gets the state at the highest tip."""
-        top = [st for z, st in self._closes if z >= self._peak_z - 0.01]
+        """The trace. The stage-3 checkpoint is the close the robot cut with: the first close
+        at or after ``cut_at`` [s], the time of its "cut" event (the detach command, not a
+        judgement of success). Without one (the robot gave up) it is the last close at the
+        highest tip reached (within 10 mm), a retreat's close further down never; a
+        checkpoint never reached gets the state at the highest tip. (The cut can come well
+        under the highest tip: after a recovery lowered the gripper and separated again, or
+        after a rise that overshot.)"""
+        if cut_at is not None:
+            top = [st for t, _, st in self._closes if t >= cut_at - 1e-9][:1]
+        else:
+            top = [st for _, z, st in self._closes if z >= self._peak_z - 0.01]
         found = dict(self.checkpoints)
         if top:
             for name, cp in top[-1].items():

@@ -316,6 +316,8 @@ def _pick(ep: _Episode, track_id: int | None) -> tuple[dict[str, Any], list[dict
         ep.rec.events.append("episode_timeout")
         return {"outcome": "episode_timeout", "reason": str(exc)}, []
     ep.rec.events.extend([result.outcome, *(e["name"] for e in result.events)])
+    # the time of the detach command, which the judge's stage-3 checkpoint is taken at
+    ep.rec.cut_at = next((e["t"] for e in reversed(result.events) if e["name"] == "cut"), None)
     keep = ("outcome", "stage", "reason", "rounds", "duration_s", "recoveries")
     return {k: v for k, v in result.to_dict().items() if k in keep}, result.plans
 
@@ -339,7 +341,7 @@ def _judged_pick(ep: _Episode, oracle: bool) -> dict[str, Any]:
     world.run(0.5)  # let a detached berry settle in the gripper (or fall)
     cut, held, clamped = _detachment(world, rec, ep.target)
     calib = float(getattr(ep.source, "calibration_error", 0.0))
-    trace = rec.finish(cut, held, clamped, calib, t0, t_end)
+    trace = rec.finish(cut, held, clamped, calib, t0, t_end, rec.cut_at)
     outcome = judge(trace, ep.suite.judge)
     return {
         "outcome": outcome.to_json(),

@@ -39,3 +39,22 @@ def test_a_swallowed_obstacle_is_seen_released_and_the_target_picked(records):
     cell = report["methods"]["hybrid_plus"]["recoveries"]["captured"]
     assert cell["fired"] == 1 and cell["then_succeeded"]["k"] == 1
     assert report["methods"]["hybrid_plus-no_captured"]["recoveries"]["captured"]["fired"] == 0
+
+
+@pytest.mark.slow
+def test_a_cut_after_a_recovery_is_judged_where_the_robot_cut():
+    """cluster-large episode 57: hybrid_plus rises, finds an obstacle in the ring twice,
+    lowers and separates again, and cuts some 10 mm under the tip's earlier peak. The judge's
+    stage-3 checkpoint is that cut (the robot's "cut" event), not "the last close within 10 mm
+    of the highest tip", which found no close here and filed the pick under "other"."""
+    (task,) = [
+        t
+        for t in episode_tasks(load_suite("cluster-large"), ("hybrid_plus",), "oracle", episodes=58)
+        if t.index == 57
+    ]
+    rec = run_episode(task)
+    assert rec["error"] is None
+    assert [x["kind"] for x in rec["pick"]["recoveries"]][:1] == ["captured"]
+    stage3 = next(cp for cp in rec["trace"]["checkpoints"] if cp["name"] == "stage3")
+    assert stage3["reached"]
+    assert rec["outcome"]["reason"] != "other"
