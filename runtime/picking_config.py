@@ -115,9 +115,19 @@ class ControlConfig:
     predict_window: int = spec(6, lo=2, hi=50, help="snapshots used for motion prediction")
     predict_horizon: float = spec(0.12, unit="s", lo=0.0, hi=2.0, help="latency to predict over")
     predict_max_shift: float = spec(0.03, unit="m", lo=0.0, hi=0.2, help="cap on the prediction")
+    # hybrid_plus's closed visual loop in every stage (docs/planner.md, "Closed visual loop");
+    # False restores its earlier behaviour (the ablation hybrid_plus-no_loop)
+    visual_loop: bool = True
+    loop_max_shift: float = spec(
+        0.008, unit="m", lo=0.0, hi=0.2, help="cap on the prediction from stage 2 on (loop)"
+    )
 
     def __post_init__(self) -> None:
         check_range(self)
+        if not isinstance(self.visual_loop, bool):
+            raise ConfigError(
+                f"ControlConfig.visual_loop = {self.visual_loop!r}: expected true or false"
+            )
         if self.p1_threshold > self.p0_threshold:
             raise ConfigError(
                 f"ControlConfig.p1_threshold = {self.p1_threshold} must not exceed "
@@ -221,10 +231,16 @@ def planner_for(cfg: PickingConfig) -> PlannerConfig:
     return replace(cfg.planner, obstacle_extent=cfg.method == "hybrid_plus")
 
 
+#: What an evaluation label can switch off in hybrid_plus: each recovery, and ``loop`` (the
+#: closed visual loop of every stage, ``ControlConfig.visual_loop``).
+ABLATIONS: tuple[str, ...] = (*RECOVERIES, "loop")
+
+
 def parse_method_label(label: str) -> tuple[Method, tuple[str, ...]]:
-    """(method, recoveries switched off) of an evaluation label: a method name, or hybrid_plus
-    with ``-no_<recovery>`` suffixes (``hybrid_plus-no_pushed_up``; ``-no_recovery`` for all),
-    the ablations of :data:`RECOVERIES`. Raises ConfigError naming the bad part."""
+    """(method, what is switched off) of an evaluation label: a method name, or hybrid_plus
+    with ``-no_<part>`` suffixes, each part one of :data:`ABLATIONS`
+    (``hybrid_plus-no_pushed_up``, ``hybrid_plus-no_loop``; ``-no_recovery`` for every
+    recovery). Raises ConfigError naming the bad part."""
     name, *parts = label.split("-")
     if name not in METHODS:
         raise ConfigError(f"method {label!r}: {name!r} is not one of {METHODS}")
@@ -235,18 +251,23 @@ def parse_method_label(label: str) -> tuple[Method, tuple[str, ...]]:
             raise ConfigError(f"method {label!r}: only hybrid_plus takes -no_<recovery> parts")
         if rec == "recovery":
             off.extend(RECOVERIES)
-        elif rec in RECOVERIES:
+        elif rec in ABLATIONS:
             off.append(rec)
         else:
-            raise ConfigError(f"method {label!r}: unknown recovery {rec!r}; known {RECOVERIES}")
+            raise ConfigError(
+                f"method {label!r}: unknown recovery {rec!r}; known {RECOVERIES}, "
+                "or -no_loop (the closed visual loop)"
+            )
     return name, tuple(dict.fromkeys(off))  # type: ignore[return-value]
 
 
 def config_for_label(label: str, base: PickingConfig) -> PickingConfig:
-    """``base`` with the method and the recoveries of the label :func:`parse_method_label`
-    reads."""
+    """``base`` with the method, the recoveries and the visual loop of the label
+    :func:`parse_method_label` reads."""
     method, off = parse_method_label(label)
-    return replace(base, method=method, recovery=base.recovery.without(off))
+    recovery = base.recovery.without(tuple(n for n in off if n in RECOVERIES))
+    control = replace(base.control, visual_loop=False) if "loop" in off else base.control
+    return replace(base, method=method, recovery=recovery, control=control)
 
 
 def load_picking_config(path: str | Path) -> PickingConfig:

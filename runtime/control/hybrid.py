@@ -33,11 +33,13 @@ rate while perception runs at its own; look-and-move rounds wait for a fresh loo
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from strawpick.runtime.control.context import PickAbort, PickContext
 from strawpick.runtime.control.eyes import View
-from strawpick.runtime.control.motion import SensorWatch
+from strawpick.runtime.control.motion import MotionBlocked, SensorWatch
 from strawpick.runtime.control.policy import Policy
 from strawpick.runtime.control.recovery import (
     Recover,
@@ -71,8 +73,28 @@ class Hybrid(Policy):
         """The target box the servo aims at (hybrid: the newest view's)."""
         return view.target
 
-    def run_round(self, ctx: PickContext, rnd: DragPush, view: View, z_done: float) -> SensorWatch:
-        """A -> B -> C -> D open loop (the paper's look-and-move)."""
+    def plan_target(self, ctx: PickContext, view: View) -> Box3D:
+        """The target a look-and-move round of stages 2 and 3 is planned from and tested
+        against (hybrid: the view's)."""
+        return view.target
+
+    def aimed(
+        self, ctx: PickContext, view: View, point: np.ndarray
+    ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+        """What a servo period commands for ``point``, planned from ``view``'s target
+        (hybrid: the point itself; see :meth:`Motion.servo` for an (aim, reference) pair)."""
+        return ctx.clip_z(point)
+
+    def rise_to_top(self, ctx: PickContext, target: Box3D) -> SensorWatch:
+        """Stage 2 with no drag left: rise to ``target``'s top on its vertical, open loop."""
+        goal = ctx.clip_z(np.array([target.center[0], target.center[1], target.top_z]))
+        return ctx.motion.move_to(goal, "rise")
+
+    def run_round(
+        self, ctx: PickContext, rnd: DragPush, target: Box3D, view: View, z_done: float
+    ) -> SensorWatch:
+        """A -> B -> C -> D open loop (the paper's look-and-move); ``target`` is the one the
+        round was planned from."""
         points = [ctx.clip_z(p) for p in rnd.points()]
         return ctx.motion.move_through(points, ["A", "B", "C", "D"])
 
@@ -95,7 +117,7 @@ class Hybrid(Policy):
         if plan.mode == "push":
             last: dict[str, object] = {"P0": plan.P0, "view": None}
 
-            def goal_p0() -> np.ndarray:
+            def goal_p0() -> np.ndarray | tuple[np.ndarray, np.ndarray]:
                 view = self.servo_view(ctx)
                 if view is not last["view"]:  # re-plan once per new look
                     last["view"] = view
@@ -104,22 +126,24 @@ class Hybrid(Policy):
                         last["P0"] = newest.P0
                 p0 = last["P0"]
                 assert isinstance(p0, np.ndarray)
-                return ctx.clip_z(p0)
+                return self.aimed(ctx, view, p0)
 
             ctx.sensed(ctx.motion.servo(goal_p0, c.p0_threshold, "P0"))
             ctx.log.event("stage1", "reached", point="P0", tip=ctx.motion.tip())
 
-            def goal_p1() -> np.ndarray:
-                t = self.target_of(ctx, self.servo_view(ctx))
+            def goal_p1() -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+                view = self.servo_view(ctx)
+                t = self.target_of(ctx, view)
                 off = ctx.planner.offset_push
-                return ctx.clip_z(t.bottom_center - np.array([0.0, 0.0, off]))
+                return self.aimed(ctx, view, t.bottom_center - np.array([0.0, 0.0, off]))
 
             ctx.sensed(ctx.motion.servo(goal_p1, c.p1_threshold, "P1"))
         else:
 
-            def goal_low() -> np.ndarray:
-                t = self.target_of(ctx, self.servo_view(ctx))
-                return ctx.clip_z(low_point(t, ctx.planner))
+            def goal_low() -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+                view = self.servo_view(ctx)
+                t = self.target_of(ctx, view)
+                return self.aimed(ctx, view, low_point(t, ctx.planner))
 
             ctx.sensed(ctx.motion.servo(goal_low, c.p1_threshold, "P1l"))
         ctx.log.event("stage1", "reached", point="P1", tip=ctx.motion.tip())
@@ -133,8 +157,9 @@ class Hybrid(Policy):
         z_done = -np.inf
         while True:
             view = self.look(ctx)
+            target = self.plan_target(ctx, view)
             tip = ctx.motion.tip()
-            if tip[2] >= view.target.top_z - c.p1_threshold:
+            if tip[2] >= target.top_z - c.p1_threshold:
                 ctx.log.event("stage2", "passed_layer", tip=tip, berry_inside=ctx.berry_seen)
                 return
             self.before_round(ctx)
@@ -143,19 +168,17 @@ class Hybrid(Policy):
                 raise PickAbort("arm_limit", "the arm's vertical limit in the central layer")
             ctx.rounds["stage2"] += 1
             rounds = plan_central_rounds(
-                view.target, view.obstacles, ctx.cfg.gripper, pl, float(tip[2]), z_done
+                target, view.obstacles, ctx.cfg.gripper, pl, float(tip[2]), z_done
             )
             if rounds:
                 rnd = rounds[0]
                 ctx.record_plan(rnd)
                 ctx.log.event("stage2", "round", n=ctx.rounds["stage2"], action="drag_push")
-                ctx.sensed(self.run_round(ctx, rnd, view, z_done))
+                ctx.sensed(self.run_round(ctx, rnd, target, view, z_done))
                 z_done = rnd.end_z
                 continue
             ctx.log.event("stage2", "round", n=ctx.rounds["stage2"], action="rise")
-            t = view.target
-            goal = ctx.clip_z(np.array([t.center[0], t.center[1], t.top_z]))
-            ctx.sensed(ctx.motion.move_to(goal, "rise"))
+            ctx.sensed(self.rise_to_top(ctx, target))
 
     def before_round(self, ctx: PickContext) -> None:
         """The paper's skip rule, over stages 2 and 3: after ``max_rounds_stage2`` rounds
@@ -177,9 +200,10 @@ class Hybrid(Policy):
         z_done = -np.inf
         for _ in range(ctx.cfg.control.max_rounds_stage3):
             view = self.look(ctx)
+            target = self.plan_target(ctx, view)
             tip = ctx.motion.tip()
             rnd = plan_top_round(
-                view.target, view.obstacles, ctx.cfg.gripper, ctx.planner, float(tip[2]), z_done
+                target, view.obstacles, ctx.cfg.gripper, ctx.planner, float(tip[2]), z_done
             )
             if rnd is None:
                 break
@@ -187,12 +211,12 @@ class Hybrid(Policy):
             ctx.rounds["stage3"] += 1
             ctx.record_plan(rnd)
             ctx.log.event("stage3", "round", n=ctx.rounds["stage3"], action="drag_push")
-            ctx.sensed(self.run_round(ctx, rnd, view, z_done))
+            ctx.sensed(self.run_round(ctx, rnd, target, view, z_done))
             z_done = rnd.end_z
             if self.passed_cutter(ctx):
                 return
         view = self.look(ctx)
-        self.rise_until_cut(ctx, view.target.center[:2])
+        self.rise_until_cut(ctx, self.plan_target(ctx, view).center[:2])
 
 
 class HybridPlus(Hybrid):
@@ -203,14 +227,127 @@ class HybridPlus(Hybrid):
     def __init__(self) -> None:
         self.start_box: Box3D | None = None  # the target as the current stage-3 try began
         self.path = RingPath()  # the obstacles the rising ring passes (captured check)
+        self.rise_z: float | None = None  # the last stage-3 rise's reference height
+
+    def predict_at(self, ctx: PickContext, view: View) -> float:
+        """When the target is predicted for: ahead of the frame's grab by the perception
+        latency, and at least to now (a view the servo polls ages while the next look runs),
+        on the snapshots' own clock."""
+        horizon = max(ctx.cfg.control.predict_horizon, ctx.eyes.latency)
+        return max(view.timestamp + horizon, ctx.robot.clock.now())
 
     def target_of(self, ctx: PickContext, view: View) -> Box3D:
+        at = self.predict_at(ctx, view)
+        return ctx.eyes.predicted(view, at, self.max_shift(ctx))
+
+    def max_shift(self, ctx: PickContext) -> float:
+        """The cap on a prediction: ``predict_max_shift`` in stage 1, and with the visual
+        loop at most ``loop_max_shift`` from stage 2 on, where the target hangs in the ring
+        and its measured motion is mostly the gripper's push (a berry that jumps as the
+        fingers touch it must not send the ring after the jump)."""
         c = ctx.cfg.control
-        # ahead of the frame's grab by the perception latency, and at least to now (a view
-        # the servo polls ages while the next look runs), on the snapshots' own clock
-        horizon = max(c.predict_horizon, ctx.eyes.latency)
-        at = max(view.timestamp + horizon, ctx.robot.clock.now())
-        return ctx.eyes.predicted(view, at, c.predict_max_shift)
+        if c.visual_loop and ctx.stage in ("stage2", "stage3"):
+            return min(c.predict_max_shift, c.loop_max_shift)
+        return c.predict_max_shift
+
+    # --- the closed visual loop (ControlConfig.visual_loop) -----------------------------
+
+    def plan_target(self, ctx: PickContext, view: View) -> Box3D:
+        """With the visual loop, rounds are planned from the predicted target too."""
+        if not ctx.cfg.control.visual_loop:
+            return view.target
+        return self.target_of(ctx, view)
+
+    def lead(self, ctx: PickContext, view: View) -> np.ndarray:
+        """(3,) how far the target moves over the servo's own lag, 1 / gain [s]: a
+        proportional servo tracking a target at constant velocity v trails it by v / gain,
+        so aiming that far ahead of it cancels the trail (velocity feed-forward)."""
+        c, cap = ctx.cfg.control, self.max_shift(ctx)
+        at = self.predict_at(ctx, view)
+        ahead = ctx.eyes.predicted(view, at + 1.0 / c.gain, cap)
+        return ahead.center - ctx.eyes.predicted(view, at, cap).center
+
+    def aimed(
+        self, ctx: PickContext, view: View, point: np.ndarray, vertical: bool = True
+    ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+        """With the visual loop: (``point`` + :meth:`lead`, ``point``), the servo settling on
+        the point itself; else hybrid's. ``vertical`` False leads horizontally only (a rise
+        whose height is not the target's)."""
+        if not ctx.cfg.control.visual_loop:
+            return super().aimed(ctx, view, point)
+        lead = self.lead(ctx, view)
+        if not vertical:
+            lead[2] = 0.0
+        return ctx.clip_z(point + lead), ctx.clip_z(point)
+
+    def follow(
+        self,
+        ctx: PickContext,
+        point_of: Callable[[View, Box3D], np.ndarray],
+        label: str,
+    ) -> SensorWatch:
+        """A rise servoed to ``point_of`` (the newest view and its predicted target) every
+        period, led horizontally only (a berry's swing is all but horizontal, and a vertical
+        velocity is the fingers' push), done within
+        ``waypoint_threshold`` of it. The aim is ``p1_threshold`` above the point, so the tip
+        rises through the last millimetres at speed rather than creeping up to them (a
+        proportional servo slows as it closes in). Given up after ``waypoint_timeout`` (the
+        next round looks again); a servo that gave up having moved less than
+        ``stall_distance`` is blocked, as an open-loop move would be."""
+        c = ctx.cfg.control
+        through = np.array([0.0, 0.0, c.p1_threshold])
+
+        last: list[np.ndarray] = []
+
+        def goal() -> tuple[np.ndarray, np.ndarray]:
+            view = self.servo_view(ctx)
+            out = self.aimed(ctx, view, point_of(view, self.target_of(ctx, view)), False)
+            assert isinstance(out, tuple)  # follow runs with the visual loop only
+            last[:] = [out[1]]
+            return ctx.clip_z(out[0] + through), out[1]
+
+        start = ctx.motion.tip()
+        watch = ctx.motion.servo(goal, c.waypoint_threshold, label, c.waypoint_timeout)
+        tip = ctx.motion.tip()
+        if ctx.motion.gave_up and float(np.linalg.norm(tip - start)) < c.stall_distance:
+            ctx.log.event(ctx.stage, "blocked", label=label, tip=tip)
+            raise MotionBlocked(f"servo {label!r} blocked at {np.round(tip, 4).tolist()}")
+        if last and last[0][2] >= ctx.z_max() - 1e-9 and tip[2] < ctx.z_max() - 1e-4:
+            # at the arm's vertical limit the servo's threshold leaves it short of the limit
+            # the stages test for: the last millimetres open loop
+            watch = watch.merge(ctx.motion.move_to(last[0], label))
+        return watch
+
+    def rise_to_top(self, ctx: PickContext, target: Box3D) -> SensorWatch:
+        """With the visual loop, the rise is servoed (:meth:`follow`) on the newest predicted
+        target's vertical to its newest seen top, never above the top this round's look saw
+        (a berry riding up on the fingers lifts its own top, and chasing it would lift it on:
+        the next round looks again, as hybrid's does) nor below the tip (a top that sank as
+        the fingers touched it is passed, not followed down)."""
+        if not ctx.cfg.control.visual_loop:
+            return super().rise_to_top(ctx, target)
+
+        def point_of(view: View, t: Box3D) -> np.ndarray:
+            tip_z = float(ctx.motion.tip()[2])
+            z = max(min(float(view.target.top_z), float(target.top_z)), tip_z)
+            return np.array([t.center[0], t.center[1], z])
+
+        return self.follow(ctx, point_of, "rise")
+
+    def rise(self, ctx: PickContext, goal: np.ndarray) -> SensorWatch:
+        """With the visual loop, a stage-3 rise is servoed (:meth:`follow`) to ``goal``'s
+        height on the newest predicted target's vertical (the camera mostly loses the berry
+        inside the gripper: then its last known position); the lead is horizontal only. The
+        height a rise stopped short of (within the threshold) is carried into the next one,
+        so the rises keep ``step_z`` apart."""
+        if not ctx.cfg.control.visual_loop:
+            return super().rise(ctx, goal)
+        tip_z = float(ctx.motion.tip()[2])
+        last = tip_z if self.rise_z is None else self.rise_z
+        short = float(np.clip(last - tip_z, 0.0, ctx.cfg.control.waypoint_threshold))
+        z = min(float(goal[2]) + short, ctx.z_max())
+        self.rise_z = z
+        return self.follow(ctx, lambda view, t: np.array([t.center[0], t.center[1], z]), "rise")
 
     def stage1(self, ctx: PickContext) -> None:
         super().stage1(ctx)
@@ -240,6 +377,7 @@ class HybridPlus(Hybrid):
         while True:
             assert ctx.eyes.view is not None  # stage 1 looked
             self.start_box = ctx.eyes.view.target  # the target as stage 3 begins
+            self.rise_z = None
             try:
                 super().stage3(ctx)
             except Recover as pushed_up:
@@ -322,7 +460,9 @@ class HybridPlus(Hybrid):
         finally:
             ledger.end(ctx.stage, failure.kind)
 
-    def run_round(self, ctx: PickContext, rnd: DragPush, view: View, z_done: float) -> SensorWatch:
+    def run_round(
+        self, ctx: PickContext, rnd: DragPush, target: Box3D, view: View, z_done: float
+    ) -> SensorWatch:
         """The drag closed loop: A open loop (a vertical move); B servoed to the drag target
         re-planned every period from the newest obstacles around the round's starting target
         (the target itself moves with the gripper during the drag, so it cannot be the
@@ -330,7 +470,7 @@ class HybridPlus(Hybrid):
         above the B actually reached and D on the centre line, open loop. Re-planning C and D
         as well chased obstacles that the gripper itself was pushing, so only B is closed."""
         c = ctx.cfg.control
-        target0, tip_z0 = view.target, float(rnd.A[2])
+        target0, tip_z0 = target, float(rnd.A[2])
         for p in rnd.points():
             ctx.motion.solve(ctx.clip_z(p), "check")  # refuse before moving
         watch = ctx.motion.move_to(ctx.clip_z(rnd.A), "A")

@@ -64,6 +64,7 @@ class Motion:
         self.scara, self.control, self.log = scara, control, log
         self.stage = "approach"
         self._last_ir: tuple[bool, bool] | None = None
+        self.gave_up = False  # the last servo stopped at ``give_up_after``, unsettled
 
     # --- state -------------------------------------------------------------------------------
 
@@ -143,13 +144,17 @@ class Motion:
 
     def servo(
         self,
-        goal: Callable[[], np.ndarray],
+        goal: Callable[[], np.ndarray | tuple[np.ndarray, np.ndarray]],
         threshold: float,
         label: str,
         give_up_after: float | None = None,
     ) -> SensorWatch:
         """Closed loop (paper Fig. 7): ask ``goal`` for the newest desired tip position each
         period and command proportional joint speeds until the error is below ``threshold``.
+
+        ``goal`` may return a pair (aim, reference): the command drives towards ``aim`` while
+        the error is measured to ``reference`` (a moving target's position now, the aim ahead
+        of it by the loop's lag: a velocity feed-forward, logged as ``ref``).
 
         With ``give_up_after`` [s] a servo that has not settled by then stops and returns
         (event ``servo_gave_up``); otherwise ``servo_timeout`` raises :class:`MotionTimeout`.
@@ -163,9 +168,13 @@ class Motion:
         zero = np.zeros(3)
         previous: np.ndarray | None = None
         t_last: float | None = None
+        self.gave_up = False
         while True:
-            p = np.asarray(goal(), dtype=np.float64)
-            err = float(np.linalg.norm(p - self.tip()))
+            out = goal()
+            fed = isinstance(out, tuple)
+            p, ref = out if isinstance(out, tuple) else (out, out)
+            p, ref = np.asarray(p, dtype=np.float64), np.asarray(ref, dtype=np.float64)
+            err = float(np.linalg.norm(ref - self.tip()))
             if err < threshold:
                 self.arm.command_velocity(zero)
                 self.log.add("command", stage=self.stage, op="servo_done", label=label, error=err)
@@ -185,13 +194,22 @@ class Motion:
                 raise
             self.arm.command_velocity(qd)
             previous = qd
+            extra = {"ref": ref} if fed else {}
             self.log.add(
-                "command", stage=self.stage, op="servo", label=label, goal=p, qd=qd, period=period
+                "command",
+                stage=self.stage,
+                op="servo",
+                label=label,
+                goal=p,
+                qd=qd,
+                period=period,
+                **extra,
             )
             self.poll(watch)
             if give_up_after is not None and self.clock.now() - t0 > give_up_after:
                 self.arm.command_velocity(zero)
                 self.log.event(self.stage, "servo_gave_up", label=label, goal=p, error=err)
+                self.gave_up = True
                 break
             if self.clock.now() - t0 > self.control.servo_timeout:
                 self.arm.command_velocity(zero)

@@ -69,7 +69,7 @@ class Policy:
             ctx.rounds["stage3"] += 1
             ctx.log.event(ctx.stage, "round", n=ctx.rounds["stage3"], action="rise")
             goal = ctx.clip_z(np.array([xy[0], xy[1], tip[2] + step]))
-            ctx.sensed(ctx.motion.move_to(goal, "rise"))
+            ctx.sensed(self.rise(ctx, goal))
         if self.passed_cutter(ctx):
             return
         tip = ctx.motion.tip()
@@ -79,6 +79,11 @@ class Policy:
             raise PickAbort("skipped", f"the berry had not passed the cutter after {n} rises")
         ctx.log.event(ctx.stage, "arm_limit", tip=tip)
         raise PickAbort("arm_limit", "the berry had not passed the cutter at the arm's limit")
+
+    def rise(self, ctx: PickContext, goal: np.ndarray) -> SensorWatch:
+        """One stage-3 rise of :meth:`rise_until_cut` to ``goal`` (3,): open loop here;
+        hybrid_plus follows the target's newest position on the way."""
+        return ctx.motion.move_to(goal, "rise")
 
     def passed_cutter(self, ctx: PickContext) -> bool:
         """The upper IR sensor sees the berry now (a reading during the last move counts too)."""

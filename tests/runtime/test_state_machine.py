@@ -577,7 +577,11 @@ def test_a_berry_pushed_up_once_is_lowered_re_looked_and_picked():
     assert r.outcome == "picked", r.reason
     assert recoveries(r) == [("pushed_up", 1)] and recoveries(r, "recovered") == [("pushed_up", 1)]
     (event,) = [e for e in r.events if e["name"] == "recovery"]
-    assert event["tip"][2] >= TARGET.top_z + RecoveryConfig().pushed_up_travel - 1e-6
+    t3 = next(e["t"] for e in r.events if e["name"] == "stage_entered" and e["stage"] == "stage3")
+    seen = [s["target"] for s in r.log.records if s["kind"] == "snapshot" and s["t"] <= t3]
+    top_at_start = seen[-1]["center_m"][2] + seen[-1]["size_m"][2] / 2  # as stage 3 began
+    assert top_at_start <= TARGET.top_z + 1e-9  # riding on the fingers, 5 mm under the tip
+    assert event["tip"][2] >= top_at_start + RecoveryConfig().pushed_up_travel - 1e-6
     assert (
         r.recoveries[0]["kind"] == "pushed_up" and "without the berry" in r.recoveries[0]["reason"]
     )
