@@ -33,7 +33,7 @@ def _configure(p: argparse.ArgumentParser) -> None:
         "--methods",
         default=",".join(METHODS),
         help=f"comma-separated, among {', '.join(METHODS)} (default: all); hybrid_plus takes "
-        "ablation suffixes: hybrid_plus-no_pushed_up, -no_captured, -no_recovery",
+        "ablation suffixes: hybrid_plus-no_pushed_up, -no_captured, -no_recovery, -no_loop",
     )
     p.add_argument("--perception", choices=PERCEPTIONS, default="oracle")
     p.add_argument("--model", default=None, help="ONNX bundle for --perception model")

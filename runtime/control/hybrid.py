@@ -21,7 +21,15 @@ obstacles and plans with the obstacles' extents (failure 8, "inaccurate drag"). 
 detects a berry pushed up on the fingers (failure 2) and, before cutting, a wrongly captured
 obstacle, from its IR sensors and views (:mod:`strawpick.runtime.control.recovery`), and
 answers each by lowering, looking again and separating again, bounded by
-``PickingConfig.recovery``.
+``PickingConfig.recovery``. With ``ControlConfig.visual_loop`` (the default; off in the
+ablation ``hybrid_plus-no_loop``, which gives its earlier commands exactly) the loop is closed
+in every stage where the target is the reference: the servos aim ahead of the predicted
+target by their own lag (velocity feed-forward), rounds of stages 2 and 3 are planned from
+the predicted target, and the rise to the target's top (stage 2) and the stage-3 rises are
+servoed to its newest predicted vertical. Open loop stay: the pre-approach (a coarse move
+under the plants, corrected by the servo), A (vertical), C and D of a drag-push round (their
+re-planning chased the obstacles the gripper was pushing), the recoveries' drops and the
+detach (nothing to follow once released or cut).
 
 ``hybrid_single_look`` is hybrid planned from its first look only (the ablation that separates
 re-perception from the planner).
