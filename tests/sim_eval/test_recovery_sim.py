@@ -3,7 +3,8 @@ ring swallows an obstacle, the robot sees it (from its own sensors and views), r
 picks the target clean, where the same method with the recovery off cuts with the obstacle in
 the gripper. The scene is the cluster suite's episode 17 (seeded); if a change to the world
 moves that capture elsewhere, pick another episode where hybrid_plus-no_captured fails on a
-captured obstacle."""
+captured obstacle. Both run with the closed visual loop off (``-no_loop``): with it,
+hybrid_plus-no_captured picks this scene clean, and the recovery is what is tested here."""
 
 import pytest
 
@@ -14,28 +15,29 @@ from strawpick.sim_eval.runner import run_episode  # noqa: E402
 from strawpick.sim_eval.suites import episode_tasks, load_suite  # noqa: E402
 
 SCENE = 17
+ON, OFF = "hybrid_plus-no_loop", "hybrid_plus-no_loop-no_captured"
 
 
 @pytest.fixture(scope="module")
 def records():
-    methods = ("hybrid_plus", "hybrid_plus-no_captured")
+    methods = (ON, OFF)
     tasks = episode_tasks(load_suite("cluster"), methods, "oracle", episodes=SCENE + 1)
     return {t.method: run_episode(t) for t in tasks if t.index == SCENE}
 
 
 @pytest.mark.slow
 def test_a_swallowed_obstacle_is_seen_released_and_the_target_picked(records):
-    off = records["hybrid_plus-no_captured"]
+    off = records[OFF]
     assert off["error"] is None and not off["outcome"]["success"]
     assert off["outcome"]["detail"].startswith("captured berry")  # the judge's ground truth
     assert off["pick"]["recoveries"] == []
-    on = records["hybrid_plus"]
+    on = records[ON]
     assert on["error"] is None
     kinds = [x["kind"] for x in on["pick"]["recoveries"]]
     assert kinds and set(kinds) == {"captured"}
     assert "recovery" in on["trace"]["events"] and "recovered" in on["trace"]["events"]
     assert on["outcome"]["success"], on["outcome"]
     report = build_report(list(records.values()), {"methods": list(records)})
-    cell = report["methods"]["hybrid_plus"]["recoveries"]["captured"]
+    cell = report["methods"][ON]["recoveries"]["captured"]
     assert cell["fired"] == 1 and cell["then_succeeded"]["k"] == 1
-    assert report["methods"]["hybrid_plus-no_captured"]["recoveries"]["captured"]["fired"] == 0
+    assert report["methods"][OFF]["recoveries"]["captured"]["fired"] == 0
