@@ -296,26 +296,35 @@ class HybridPlus(Hybrid):
     ) -> SensorWatch:
         """A rise servoed to ``point_of`` (the newest view and its predicted target) every
         period, led horizontally only (a berry's swing is all but horizontal, and a vertical
-        velocity is the fingers' push), done within
-        ``waypoint_threshold`` of it. The aim is ``p1_threshold`` above the point, so the tip
-        rises through the last millimetres at speed rather than creeping up to them (a
-        proportional servo slows as it closes in). Given up after ``waypoint_timeout`` (the
-        next round looks again); a servo that gave up having moved less than
-        ``stall_distance`` is blocked, as an open-loop move would be."""
-        c = ctx.cfg.control
-        through = np.array([0.0, 0.0, c.p1_threshold])
+        velocity is the fingers' push), done within ``waypoint_threshold`` of it.
 
+        The height is a ramp at the open-loop moves' vertical speed (``speed_scale`` x the
+        arm's), led by its own speed over the servo's lag as the target is, so the rise takes
+        about as long as the open-loop move it replaces (a proportional servo to a step slows
+        as it closes in); once the ramp has reached the point the aim is ``p1_threshold``
+        above it, so the tip rises through the last millimetres at speed. Given up after
+        ``waypoint_timeout`` past the ramp's duration (the next round looks again); a servo
+        that gave up having moved less than ``stall_distance`` is blocked, as an open-loop
+        move would be."""
+        c, clock = ctx.cfg.control, ctx.robot.clock
+        speed = c.speed_scale * float(ctx.cfg.scara.max_speed[2])
+        start, t0 = ctx.motion.tip(), clock.now()
         last: list[np.ndarray] = []
 
         def goal() -> tuple[np.ndarray, np.ndarray]:
             view = self.servo_view(ctx)
             out = self.aimed(ctx, view, point_of(view, self.target_of(ctx, view)), False)
             assert isinstance(out, tuple)  # follow runs with the visual loop only
-            last[:] = [out[1]]
-            return ctx.clip_z(out[0] + through), out[1]
+            aim, ref = out[0].copy(), out[1]
+            ramp = float(start[2]) + speed * (clock.now() - t0)
+            aim[2] = ramp + speed / c.gain if ramp < ref[2] else ref[2] + c.p1_threshold
+            last[:] = [ref]
+            return ctx.clip_z(aim), ref
 
-        start = ctx.motion.tip()
-        watch = ctx.motion.servo(goal, c.waypoint_threshold, label, c.waypoint_timeout)
+        assert ctx.eyes.view is not None  # every stage looks before it moves
+        first = point_of(ctx.eyes.view, self.target_of(ctx, ctx.eyes.view))
+        give_up = c.waypoint_timeout + max(0.0, float(first[2] - start[2])) / speed
+        watch = ctx.motion.servo(goal, c.waypoint_threshold, label, give_up)
         tip = ctx.motion.tip()
         if ctx.motion.gave_up and float(np.linalg.norm(tip - start)) < c.stall_distance:
             ctx.log.event(ctx.stage, "blocked", label=label, tip=tip)
