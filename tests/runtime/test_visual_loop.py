@@ -184,6 +184,19 @@ def test_rounds_are_planned_from_the_predicted_target():
     assert ahead["hybrid_plus"] <= ControlConfig().loop_max_shift
 
 
+@pytest.mark.parametrize("obstacles", [[], [berry(-0.015, 0.0, 0.1475), berry(0.0, 0.02, 0.225)]])
+def test_a_servoed_rise_takes_as_long_as_the_open_loop_move_it_replaces(obstacles):
+    """On a still scene the loop's rises (a height ramp at the open-loop speed, fed forward)
+    cost no time: every stage within 0.05 s of hybrid_plus-no_loop's on the robot clock."""
+    loop = run(World(TARGET, list(obstacles)), "hybrid_plus")
+    ref = run(World(TARGET, list(obstacles)), "hybrid_plus-no_loop")
+    assert loop.outcome == ref.outcome == "picked"
+    assert any(c.get("label") == "rise" and "ref" in c for c in loop.log.records)
+    for stage, (t0, t1) in loop.stage_times().items():
+        r0, r1 = ref.stage_times()[stage]
+        assert (t1 - t0) == pytest.approx(r1 - r0, abs=0.05), stage
+
+
 def test_a_rise_held_by_the_table_is_the_arms_working_space_limit_with_the_loop():
     w = World(TARGET, [], cutter=0.5, ceiling=0.25)
     r = run(w, "hybrid_plus")
