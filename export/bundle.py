@@ -31,7 +31,7 @@ from strawpick.runtime.bundle import (
     load_bundle,
     write_manifest,
 )
-from strawpick.runtime.calibration import load_extrinsic, save_extrinsic
+from strawpick.runtime.calibration import load_extrinsic, load_extrinsics, save_extrinsics
 from strawpick.runtime.detector import OnnxDetector
 from strawpick.runtime.onnx_meta import read_meta
 from strawpick.runtime.perception import PerceptionConfig
@@ -50,11 +50,13 @@ def make_bundle(
     perception_config: str | Path | None = None,
     picking_config: str | Path | None = None,
     overwrite: bool = False,
+    second_calibration: str | Path | None = None,
 ) -> Bundle:
     """Write a bundle folder at ``out`` and return it loaded and verified.
 
     perception_config None -> PerceptionConfig defaults; picking_config None -> the bundled
-    configs/runtime.yaml.
+    configs/runtime.yaml. second_calibration: a second camera's calibration file (its
+    ``camera_to_arm``), added after ``calibration``'s cameras in the bundle's calibration.yaml.
     """
     out = Path(out)
     if out.exists() and (not out.is_dir() or any(out.iterdir())) and not overwrite:
@@ -67,7 +69,9 @@ def make_bundle(
         load_yaml(PerceptionConfig, perception_config) if perception_config else PerceptionConfig()
     )
     picking: PickingConfig = load_picking_config(picking_config or default_config_path())
-    extrinsic = load_extrinsic(calibration)
+    extrinsics = list(load_extrinsics(calibration))
+    if second_calibration is not None:
+        extrinsics.append(load_extrinsic(second_calibration))
     detector_roles(Path(detector), picking, perception)  # names it cannot map: refused first
     # built and verified beside ``out``, then renamed over it: an old bundle (which may hold
     # the inputs) is replaced only by a complete, verified one, and a failure leaves no folder
@@ -77,7 +81,7 @@ def make_bundle(
             shutil.copyfile(descriptor, tmp / DESCRIPTOR)
         save_yaml(perception, tmp / PERCEPTION)
         save_yaml(picking, tmp / PICKING)
-        save_extrinsic(extrinsic, tmp / CALIBRATION)
+        save_extrinsics(extrinsics, tmp / CALIBRATION)
         write_manifest(tmp)
         load_bundle(tmp)
     return load_bundle(out)

@@ -5,7 +5,8 @@
         [--resize letterbox|resize] [--images DIR] [--precision fp16|int8 --calib-images DIR]
     strawpick export onnx descriptor [--weights reid.pt] --out descriptor.onnx
     strawpick export bundle --detector D.onnx [--descriptor R.onnx] --calibration C.yaml
-        [--perception-config P.yaml] [--picking-config runtime.yaml] --out BUNDLE_DIR
+        [--second-calibration C2.yaml] [--perception-config P.yaml]
+        [--picking-config runtime.yaml] --out BUNDLE_DIR
 
 Every ONNX export is verified against torch (max abs diff and boxes after NMS printed); a
 disagreement fails the command and leaves no file behind. An existing ``--out`` is replaced only
@@ -152,6 +153,11 @@ def configure_bundle(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--detector", type=Path, required=True)
     parser.add_argument("--descriptor", type=Path)
     parser.add_argument("--calibration", type=Path, required=True, help="camera -> arm YAML")
+    parser.add_argument(
+        "--second-calibration",
+        type=Path,
+        help="a second camera's camera -> arm YAML (its views are fused with the first's)",
+    )
     parser.add_argument("--perception-config", type=Path, help="PerceptionConfig YAML")
     parser.add_argument("--picking-config", type=Path, help="PickingConfig YAML (runtime.yaml)")
     parser.add_argument("--out", type=Path, required=True, help="the bundle folder")
@@ -173,11 +179,13 @@ def run_bundle(args: argparse.Namespace) -> int:
         args.perception_config,
         args.picking_config,
         args.overwrite,
+        args.second_calibration,
     )
     for name, entry in sorted(bundle.manifest["files"].items()):
         print(f"  {name:<18} {entry['bytes']:>10} bytes  sha256 {entry['sha256'][:16]}")
     print(f"bundle {bundle.folder}: verified (strawpick {bundle.manifest['strawpick_version']})")
     print(f"  classes: {bundle.roles.describe()}")
+    print(f"  cameras: {1 + len(bundle.extra_cameras_to_arm)}")
     names = bundle.roles.names
     thresholds = class_thresholds(bundle.perception.detector, names, bundle.roles)
     print(f"  {describe_thresholds(names, thresholds)}")

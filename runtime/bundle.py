@@ -8,7 +8,8 @@ A bundle is a folder::
                         crop descriptor, or an embedding head on detector.onnx's feature map
     perception.yaml     PerceptionConfig: detector thresholds and threads, tracker, localisation
     picking.yaml        PickingConfig: method, gripper, planner, control, arm
-    calibration.yaml    the camera -> arm extrinsic (strawpick.runtime.calibration format)
+    calibration.yaml    the camera -> arm extrinsic (strawpick.runtime.calibration format),
+                        and those of the robot's other cameras (``extra_cameras``) if it has more
 
 :func:`load_bundle` refuses a bundle whose manifest is of another format version, that was made
 by a strawpick of another major.minor version, any of whose files is missing or has another
@@ -23,7 +24,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -34,7 +35,7 @@ from strawpick import __version__
 from strawpick.atomic import atomic_write
 from strawpick.config import ConfigError, load_yaml
 from strawpick.errors import StrawpickError
-from strawpick.runtime.calibration import CalibrationError, load_extrinsic
+from strawpick.runtime.calibration import CalibrationError, load_extrinsics
 from strawpick.runtime.class_roles import ClassRoles, ClassRolesError, class_roles
 from strawpick.runtime.hardware import Camera
 from strawpick.runtime.onnx_meta import MetadataError, ModelMeta, read_meta
@@ -93,7 +94,8 @@ def write_manifest(folder: Path) -> dict[str, Any]:
 @dataclass(frozen=True)
 class Bundle:
     """A verified bundle. descriptor_path None when the bundle has no descriptor. roles: which
-    of the detector's classes is picked and which are obstacles."""
+    of the detector's classes is picked and which are obstacles. camera_to_arm: the first
+    camera's extrinsic; extra_cameras_to_arm: the other cameras' (empty with one camera)."""
 
     folder: Path
     manifest: Mapping[str, Any]
@@ -103,6 +105,7 @@ class Bundle:
     picking: PickingConfig
     camera_to_arm: np.ndarray
     roles: ClassRoles
+    extra_cameras_to_arm: tuple[np.ndarray, ...] = ()
 
 
 def _major_minor(version: str) -> tuple[str, ...]:
@@ -188,7 +191,7 @@ def load_bundle(folder: str | Path) -> Bundle:
     try:
         perception = load_yaml(PerceptionConfig, folder / PERCEPTION)
         picking = load_picking_config(folder / PICKING)
-        camera_to_arm = load_extrinsic(folder / CALIBRATION)
+        camera_to_arm, *extra = load_extrinsics(folder / CALIBRATION)
     except (ConfigError, CalibrationError) as exc:
         raise BundleError(str(exc)) from None
     roles = detector_roles(folder / DETECTOR, picking, perception)
@@ -204,6 +207,7 @@ def load_bundle(folder: str | Path) -> Bundle:
         picking,
         camera_to_arm,
         roles,
+        tuple(extra),
     )
 
 
@@ -230,8 +234,20 @@ def detector_roles(
     return roles
 
 
-def perception_loop(bundle: Bundle, camera: Camera) -> PerceptionLoop:
-    """The perception loop a bundle describes, on ``camera`` (ONNX detector and descriptor)."""
+def perception_loop(
+    bundle: Bundle, camera: Camera, extra_cameras: Sequence[Camera] = ()
+) -> PerceptionLoop:
+    """The perception loop a bundle describes, on ``camera`` (ONNX detector and descriptor).
+
+    ``extra_cameras``: the robot's other cameras, one per extrinsic the bundle's calibration
+    lists after the first (:attr:`Bundle.extra_cameras_to_arm`); their views are fused with
+    the first's (:mod:`strawpick.runtime.fusion`). Fewer given than calibrated runs on those
+    given (none: the first camera alone); more is a BundleError."""
+    if len(extra_cameras) > len(bundle.extra_cameras_to_arm):
+        raise BundleError(
+            f"{bundle.folder / CALIBRATION}: calibrates {1 + len(bundle.extra_cameras_to_arm)} "
+            f"camera(s), {1 + len(extra_cameras)} given"
+        )
     from strawpick.runtime.detector import OnnxDetector
     from strawpick.runtime.embedding import appearance_model
 
@@ -250,16 +266,25 @@ def perception_loop(bundle: Bundle, camera: Camera) -> PerceptionLoop:
         descriptor,
         detector.class_names,
         bundle.roles,
+        list(zip(extra_cameras, bundle.extra_cameras_to_arm, strict=False)),
     )
 
 
 def perception_from_bundle(
-    folder: str | Path, camera: Camera, camera_to_arm: np.ndarray
+    folder: str | Path,
+    camera: Camera,
+    camera_to_arm: np.ndarray,
+    extra_views: Sequence[tuple[Camera, np.ndarray]] = (),
 ) -> PerceptionLoop:
     """The loop of a verified deployment bundle (:func:`load_bundle`) on ``camera``, with
-    ``camera_to_arm`` (4, 4) in place of the bundle's calibration.
+    ``camera_to_arm`` (4, 4) in place of the bundle's calibration, and ``extra_views`` (each
+    a camera and its (4, 4) extrinsic) in place of the bundle's other cameras.
 
     Frames carry their own timestamps; the simulated runner charges its fixed latency itself.
     """
-    bundle = replace(load_bundle(folder), camera_to_arm=np.asarray(camera_to_arm, np.float64))
-    return perception_loop(bundle, camera)
+    bundle = replace(
+        load_bundle(folder),
+        camera_to_arm=np.asarray(camera_to_arm, np.float64),
+        extra_cameras_to_arm=tuple(np.asarray(t, np.float64) for _, t in extra_views),
+    )
+    return perception_loop(bundle, camera, [cam for cam, _ in extra_views])

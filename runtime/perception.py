@@ -6,6 +6,15 @@ berries with Deep SORT (appearance features of all boxes of the frame in one bat
 every berry by colour thresholding and mean depth, and return a :class:`Snapshot` in the arm
 frame with the time spent in each step.
 
+With more cameras (``extra_views``: each a camera and its camera -> arm extrinsic), every round
+grabs a frame of every view, detects and localises in each view with its own extrinsic, fuses
+the views' berries in the arm frame (:mod:`strawpick.runtime.fusion`) and tracks the fused
+berries with the one tracker, so a track id names a berry whichever view sees it. The tracker
+works in the first camera's image: a fused berry that camera saw keeps its detection box there,
+one only another view saw is tracked on its fused 3D box projected into the first camera's
+image, and its appearance features are cut from the view that saw it (the first camera's
+when it did).
+
 The target is named by track id (:meth:`set_target`). While the tracker does not report it in a
 frame, the snapshot carries its last known position with ``target_stale`` True, while the
 obstacles keep updating; a detection lying where the stale target is (within
@@ -15,6 +24,7 @@ obstacles keep updating; a detection lying where the stale target is (within
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from types import MappingProxyType
 from typing import cast
@@ -23,8 +33,10 @@ import numpy as np
 
 from strawpick import CLASS_NAMES
 from strawpick.config import check_range, spec
+from strawpick.geometry import Intrinsics, invert_transform, project_points
 from strawpick.runtime.class_roles import ClassRoles, ClassRolesError, class_roles
 from strawpick.runtime.detector import DetectorConfig
+from strawpick.runtime.fusion import Fused, FusionConfig, ViewBerries, fuse
 from strawpick.runtime.hardware import Camera
 from strawpick.runtime.localisation import Localisation, LocalisationConfig, localise
 from strawpick.runtime.protocols import DetectedFrame, Detector, FeatureExtractor, FrameDetector
@@ -51,16 +63,29 @@ class PerceptionConfig:
         None, lo=0, help="None: from the class names; an index given must agree with them"
     )
     target_merge_distance: float = spec(0.015, unit="m", lo=0.0, hi=0.2)
+    fusion: FusionConfig = field(default_factory=FusionConfig)  # with more than one camera
 
     def __post_init__(self) -> None:
         check_range(self)
 
 
 @dataclass(frozen=True)
+class ViewStep:
+    """What one camera of several saw in a round: its frame, detections, localisation."""
+
+    frame: RGBDFrame
+    detections: Detections
+    localisation: Localisation
+
+
+@dataclass(frozen=True)
 class PerceptionStep:
     """Everything one round saw, for annotation and logging.
 
-    track_ids: (N,) int64 per detection, -1 where no confirmed track matched it.
+    track_ids: (N,) int64 per detection, -1 where no confirmed track matched it. With several
+    cameras, ``frame`` is the first camera's, ``detections`` / ``localisation`` / ``track_ids``
+    are the fused berries' (their boxes in the first camera's image, see the module doc) and
+    ``views`` holds each camera's own round (empty with one camera).
     """
 
     frame: RGBDFrame
@@ -68,6 +93,7 @@ class PerceptionStep:
     track_ids: np.ndarray
     localisation: Localisation
     snapshot: Snapshot
+    views: tuple[ViewStep, ...] = ()
 
 
 class PerceptionLoop:
@@ -91,6 +117,7 @@ class PerceptionLoop:
         descriptor: FeatureExtractor | None = None,
         class_names: tuple[str, ...] = CLASS_NAMES,
         roles: ClassRoles | None = None,
+        extra_views: Sequence[tuple[Camera, np.ndarray]] = (),
     ) -> None:
         self.camera = camera
         self.detector = detector
@@ -109,6 +136,15 @@ class PerceptionLoop:
         self.camera_to_arm = np.asarray(camera_to_arm, dtype=np.float64)
         if self.camera_to_arm.shape != (4, 4):
             raise ValueError(f"camera_to_arm: expected (4, 4), got {self.camera_to_arm.shape}")
+        #: the other cameras and their extrinsics (camera 2, 3, ...); empty with one camera
+        self.extra_views = tuple(
+            (cam, np.asarray(c2a, dtype=np.float64)) for cam, c2a in extra_views
+        )
+        for k, (_, c2a) in enumerate(self.extra_views):
+            if c2a.shape != (4, 4):
+                raise ValueError(
+                    f"extra_views[{k}] camera_to_arm: expected (4, 4), got {c2a.shape}"
+                )
         self.config = config or PerceptionConfig()
         self.class_names = class_names
         if descriptor is not None and not self.config.tracker.appearance:
@@ -163,6 +199,8 @@ class PerceptionLoop:
         Latencies (seconds): grab, detect, describe, track, localise, after_detect (the last
         three together: what the steps after the detector cost the loop) and total.
         """
+        if self.extra_views:
+            return self._step_views()
         t0 = time.perf_counter()
         frame = self.camera.grab()
         t1 = time.perf_counter()
@@ -200,6 +238,102 @@ class PerceptionLoop:
         snapshot = self._snapshot(frame.timestamp, berries, latency)
         self.last = PerceptionStep(frame, detections, track_ids, loc, snapshot)
         return self.last
+
+    def _detect(self, frame: RGBDFrame) -> tuple[Detections, DetectedFrame | None]:
+        if self._frame_detector is not None:  # with the maps the appearance model reads
+            detected = self._frame_detector.detect_frame(frame.color, self.maps)
+            return detected.detections, detected
+        return self.detector.detect(frame.color), None
+
+    def _step_views(self) -> PerceptionStep:
+        """:meth:`step` with several cameras: detect and localise per view, fuse, track."""
+        cameras = [(self.camera, self.camera_to_arm), *self.extra_views]
+        t0 = time.perf_counter()
+        frames = [cam.grab() for cam, _ in cameras]
+        t1 = time.perf_counter()
+        detected = [self._detect(frame) for frame in frames]
+        t2 = time.perf_counter()
+        views = []
+        for frame, (det, _), (_, c2a) in zip(frames, detected, cameras, strict=True):
+            loc = localise(
+                frame.color,
+                frame.depth,
+                det.boxes_xyxy,
+                det.classes == self.ripe_class,
+                frame.intrinsics,
+                c2a,
+                self.config.localisation,
+            )
+            views.append(ViewStep(frame, det, loc))
+        fused = fuse([_view_berries(v) for v in views], self.config.fusion)
+        arm_to_cam0 = invert_transform(self.camera_to_arm)
+        boxes = np.zeros((len(fused), 4), np.float32)
+        localised0 = np.flatnonzero(views[0].localisation.localised)
+        for k, row in enumerate(fused.members[:, 0].tolist()):
+            if row >= 0:  # the first camera saw it: its own box
+                boxes[k] = views[0].detections.boxes_xyxy[localised0[row]]
+            else:
+                boxes[k] = _projected_box(
+                    fused.centre[k], fused.size[k], arm_to_cam0, frames[0].intrinsics
+                )
+        detections = Detections(boxes, fused.score.astype(np.float32), fused.cls.copy())
+        t3 = time.perf_counter()
+        rows = self._tracked_rows(detections)
+        features = self._view_features(views, detected, fused, rows, detections)
+        t4 = time.perf_counter()
+        self.tracker.predict()
+        track_ids = np.full(len(detections), -1, np.int64)
+        for out in self.tracker.update(detections.select(rows), features):
+            if out.detection_index >= 0:
+                track_ids[rows[out.detection_index]] = out.track_id
+        t5 = time.perf_counter()
+        centre_cam0 = fused.centre @ arm_to_cam0[:3, :3].T + arm_to_cam0[:3, 3]
+        n_pixels = np.zeros(len(fused), np.int64)
+        for v, view in enumerate(views):
+            kept = view.localisation.n_pixels[np.flatnonzero(view.localisation.localised)]
+            seen = fused.members[:, v] >= 0
+            n_pixels[seen] += kept[fused.members[seen, v]]
+        loc = Localisation(
+            np.ones(len(fused), bool),
+            centre_cam0[:, 2].copy(),
+            n_pixels,
+            centre_cam0,
+            fused.centre.copy(),
+            fused.size.copy(),
+        )
+        berries = self._berries(detections, track_ids, loc)
+        t6 = time.perf_counter()
+        latency = {"grab": t1 - t0, "detect": t2 - t1, "describe": t4 - t3, "track": t5 - t4}
+        latency.update(localise=(t3 - t2) + (t6 - t5), after_detect=t6 - t2, total=t6 - t0)
+        snapshot = self._snapshot(frames[0].timestamp, berries, latency)
+        self.last = PerceptionStep(frames[0], detections, track_ids, loc, snapshot, tuple(views))
+        return self.last
+
+    def _view_features(
+        self,
+        views: list[ViewStep],
+        detected: list[tuple[Detections, DetectedFrame | None]],
+        fused: Fused,
+        rows: np.ndarray,
+        detections: Detections,
+    ) -> np.ndarray | None:
+        """(len(rows), D) features of the tracked fused berries, each cut from the first view
+        that saw it (zeros below the tracker's confidence, which it drops)."""
+        if self.descriptor is None:
+            return None
+        features = np.zeros((len(rows), self.descriptor.feature_dim), np.float32)
+        confident = detections.scores[rows] >= self.config.tracker.min_confidence
+        seen = fused.members[rows] >= 0
+        first = np.argmax(seen, axis=1)  # every fused berry has a view
+        for v, view in enumerate(views):
+            pick = np.flatnonzero(confident & (first == v))
+            if len(pick) == 0:
+                continue
+            localised = np.flatnonzero(view.localisation.localised)
+            det_rows = localised[fused.members[rows[pick], v]]
+            boxes = view.detections.boxes_xyxy[det_rows]
+            features[pick] = self.descriptor.features(view.frame.color, boxes, detected[v][1])
+        return features
 
     def _tracked_rows(self, detections: Detections) -> np.ndarray:
         """Indices of the detections of the tracked classes, in detection order."""
@@ -268,3 +402,29 @@ class PerceptionLoop:
         return Snapshot(
             timestamp, berries, target, stale, obstacles, MappingProxyType(dict(latency))
         )
+
+
+def _view_berries(view: ViewStep) -> ViewBerries:
+    """One view's localised detections, for :func:`strawpick.runtime.fusion.fuse`."""
+    loc, det = view.localisation, view.detections
+    rows = np.flatnonzero(loc.localised)
+    return ViewBerries(
+        loc.centre_arm[rows],
+        loc.size[rows],
+        det.classes[rows].astype(np.int64),
+        det.scores[rows].astype(np.float64),
+        loc.n_pixels[rows].astype(np.float64),
+    )
+
+
+def _projected_box(
+    centre: np.ndarray, size: np.ndarray, arm_to_camera: np.ndarray, intr: Intrinsics
+) -> np.ndarray:
+    """(4,) xyxy image box of an arm-frame axis-aligned box's 8 corners in a camera (points
+    behind it clamped to 1 mm in front)."""
+    signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+    corners = centre + signs * size / 2
+    cam = corners @ arm_to_camera[:3, :3].T + arm_to_camera[:3, 3]
+    cam[:, 2] = np.maximum(cam[:, 2], 1e-3)
+    uv = project_points(cam, intr)
+    return np.array([uv[:, 0].min(), uv[:, 1].min(), uv[:, 0].max(), uv[:, 1].max()])

@@ -110,3 +110,30 @@ def test_not_a_bundle_and_refusing_to_overwrite(bundle, tmp_path):
         make_bundle(bundle.folder, bundle.detector_path, bundle.folder / "calibration.yaml")
     with pytest.raises(BundleError, match="not a detector"):
         make_bundle(tmp_path / "b2", bundle.descriptor_path, bundle.folder / "calibration.yaml")
+
+
+def test_two_camera_bundle_round_trip(tmp_path, tiny_onnx):
+    from strawpick.runtime.bundle import perception_loop
+
+    det = tiny_onnx(tmp_path / "det.onnx", DET)
+    first = save_extrinsic(EXTRINSIC, tmp_path / "calib.yaml")
+    second_t = make_transform(np.array([[0.0, 0, 1], [1, 0, 0], [0, 1, 0]]), [0.2, 0.05, 0.25])
+    second = save_extrinsic(second_t, tmp_path / "calib2.yaml")
+    made = make_bundle(tmp_path / "b2", det, first, second_calibration=second)
+    loaded = load_bundle(made.folder)
+    np.testing.assert_allclose(loaded.camera_to_arm, EXTRINSIC)
+    assert len(loaded.extra_cameras_to_arm) == 1
+    np.testing.assert_allclose(loaded.extra_cameras_to_arm[0], second_t)
+    # the manifest's format is that of a one-camera bundle: same files, same version
+    assert loaded.manifest["format_version"] == 1
+    assert set(loaded.manifest["files"]) == {
+        "detector.onnx",
+        "perception.yaml",
+        "picking.yaml",
+        "calibration.yaml",
+    }
+    # a one-camera bundle has none; a loop with more cameras than calibrated is refused
+    one = load_bundle(make_bundle(tmp_path / "b1", det, first).folder)
+    assert one.extra_cameras_to_arm == ()
+    with pytest.raises(BundleError, match="calibrates 1 camera"):
+        perception_loop(one, object(), [object()])
