@@ -84,14 +84,19 @@ class _Offscreen:
 
 
 class SimCamera:
-    """Renders the world from the ``d435`` camera (implements the runtime's Camera)."""
+    """Renders the world from the ``d435`` camera (implements the runtime's Camera); ``index``
+    k > 0 renders the world's k-th extra camera (``WorldConfig.extra_cameras[k - 1]``)."""
 
-    def __init__(self, world: World, rng: np.random.Generator | None = None) -> None:
+    def __init__(
+        self, world: World, rng: np.random.Generator | None = None, index: int = 0
+    ) -> None:
+        from strawpick.sim_eval.mjcf import camera_name
+
         self.world = world
-        self.cfg = world.cfg.camera
+        self.cfg = world.cfg.camera if index == 0 else world.cfg.extra_cameras[index - 1]
         self._rng = rng or np.random.default_rng(0)
         self._intr = self.cfg.intrinsics
-        camera = world.model.camera(CAMERA_NAME).id
+        camera = world.model.camera(camera_name(index)).id
         self._gl = _Offscreen(world.model, camera, self._intr.width, self._intr.height)
 
     @property

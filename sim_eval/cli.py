@@ -38,6 +38,14 @@ def _configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--perception", choices=PERCEPTIONS, default="oracle")
     p.add_argument("--model", default=None, help="ONNX bundle for --perception model")
     p.add_argument("--episodes", type=int, default=None, help="override the suite's count")
+    p.add_argument(
+        "--cameras",
+        type=int,
+        choices=(1, 2),
+        default=None,
+        help="the robot's cameras (default: the suite's, 1); 2 adds the side camera "
+        "(sim_eval.rig.second_camera), its views fused with the first's",
+    )
     p.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
     p.add_argument("--backend", choices=BACKENDS, default="local")
     p.add_argument("--out", required=True, help="output folder (resumed when it exists)")
@@ -89,6 +97,7 @@ def _run_suite(args: argparse.Namespace, suite: str, methods: tuple[str, ...], o
             figures=not args.no_figures,
             video=args.video,
             progress=not args.quiet,
+            cameras=args.cameras,
         )
     except KeyboardInterrupt:
         print(

@@ -7,7 +7,8 @@ one capsule from the truss's branch node to the calyx, two bending hinges ``ped{
 switches it off), ``truss{j}``, ``truss{j}_{k}`` (the stem's segments from the crown, hinged at
 their tops like the pedicels), ``node{j}`` (the branch node), ``row`` (mocap body carrying the
 table and plants, moved to shake the platform), joints ``theta1 theta2 z``, fingers
-``finger{k}``, site ``tip``, camera ``d435``, lights ``led`` and ``tunnel``.
+``finger{k}``, site ``tip``, camera ``d435`` (and ``d435_2``, ... with more cameras), lights
+``led`` and ``tunnel``.
 
 Collision groups (contype / conaffinity): berries 2/2 (berry-berry, berry-gripper, berry-floor,
 berry-stem), pedicels and stems 4/2 (berries and gripper; a berry never touches its own
@@ -17,6 +18,7 @@ tuned for speed: 4 ms steps, implicitfast, Newton with few iterations.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -266,17 +268,31 @@ def _finger_actuators(g: GripperConfig) -> list[str]:
     ]
 
 
-def _camera_and_light(scn: Scenario, cam: CameraConfig) -> list[str]:
+def _camera(name: str, cam: CameraConfig) -> str:
     t = cam.camera_to_arm
     x, y = t[:3, 0], -t[:3, 1]  # MuJoCo cameras look along -z with y up
     intr = cam.intrinsics
+    return (
+        f'<camera name="{name}" pos="{_f(cam.position)}" xyaxes="{_f(x)} {_f(y)}" '
+        f'focalpixel="{intr.fx:.6g} {intr.fy:.6g}" resolution="{intr.width} {intr.height}" '
+        'sensorsize="0.004 0.003"/>'
+    )
+
+
+def camera_name(index: int) -> str:
+    """The MJCF name of camera ``index``: ``d435`` for the first, ``d435_2``, ... after it."""
+    return "d435" if index == 0 else f"d435_{index + 1}"
+
+
+def _camera_and_light(
+    scn: Scenario, cam: CameraConfig, extra: Sequence[CameraConfig] = ()
+) -> list[str]:
     rgb = np.array(kelvin_to_rgb(scn.light.temperature_k)) * scn.light.intensity
     led = np.array(cam.position) + np.array([0.0, -0.03, 0.08])
     direction = np.subtract(cam.look_at, led)
     return [
-        f'<camera name="d435" pos="{_f(cam.position)}" xyaxes="{_f(x)} {_f(y)}" '
-        f'focalpixel="{intr.fx:.6g} {intr.fy:.6g}" resolution="{intr.width} {intr.height}" '
-        'sensorsize="0.004 0.003"/>',
+        _camera(camera_name(0), cam),
+        *(_camera(camera_name(k + 1), c) for k, c in enumerate(extra)),
         f'<light name="led" pos="{_f(led)}" dir="{_f(direction)}" diffuse="{_f(rgb)}" '
         'specular="0.3 0.3 0.3" castshadow="false" cutoff="75" exponent="1"/>',
         f'<light name="tunnel" pos="0 0.3 1.2" dir="0 0 -1" directional="true" '
@@ -305,8 +321,10 @@ def build_xml(
     grip: GripperConfig,
     cam: CameraConfig,
     phys: PhysicsConfig | None = None,
+    extra_cameras: Sequence[CameraConfig] = (),
 ) -> str:
-    """The complete MJCF document for ``scn`` with the robot and camera."""
+    """The complete MJCF document for ``scn`` with the robot and camera (and ``extra_cameras``,
+    named by :func:`camera_name`; cameras do not touch the physics)."""
     phys = phys or PhysicsConfig()
     arm = _arm(scara, grip)
     split = arm.index("__ACTUATORS__")
@@ -334,7 +352,7 @@ def build_xml(
         "</asset>",
         "<worldbody>",
         *_scene(scn),
-        *_camera_and_light(scn, cam),
+        *_camera_and_light(scn, cam, extra_cameras),
         *_trusses(scn, phys),
         "</body>",
         *arm[:split],

@@ -31,6 +31,15 @@ Per snapshot:
    previous one) their ids are swapped with probability ``id_switch`` (a tracker's identity
    switch when two berries cross), so the "target" may become another berry.
 
+With more cameras (``extra_views``), steps 2-4 and 6 run in every view with its own
+extrinsic, intrinsics and random stream: a berry is missed only when every view misses it
+(hidden, outside, below ``min_visible`` or the miss draw, each view's own occlusion). A berry
+seen is reported from the view that sees the most of it (its noise, occlusion bias and
+believed extrinsic; each view's extrinsic has its own calibration error), its image box that
+of the first camera (the model loop's convention, :mod:`strawpick.runtime.perception`), and
+its shadow read from the first camera's view, beside which the LED panel sits. The first view
+draws from ``rng`` exactly as one camera does.
+
 The target keeps its last known position with ``target_stale`` when it is not seen, as the real
 loop does.
 """
@@ -202,6 +211,7 @@ class OraclePerception:
         rng: np.random.Generator,
         charge_latency: bool = True,
         occluders: OccludersFn | None = None,
+        extra_views: Sequence[tuple[np.ndarray, Intrinsics]] = (),
     ) -> None:
         self._truth, self._clock, self._cfg, self._rng = truth, clock, cfg, rng
         self._charge, self._occluders = charge_latency, occluders
@@ -221,6 +231,17 @@ class OraclePerception:
             np.random.default_rng(int(rng.integers(2**31))) if cfg.id_switch > 0 else None
         )
         self.switches = 0  # identity switches so far
+        # the other cameras: (true camera -> arm, arm -> camera, intrinsics, believed
+        # extrinsic, own random stream); spawned streams leave ``rng``'s draws as they are
+        self._views: list[
+            tuple[np.ndarray, np.ndarray, Intrinsics, np.ndarray, np.random.Generator]
+        ] = []
+        for (c2a, intr), view_rng in zip(extra_views, rng.spawn(len(extra_views)), strict=True):
+            c2a = np.asarray(c2a, dtype=np.float64)
+            believed = perturbed_extrinsic(
+                c2a, view_rng, cfg.calibration_error, cfg.calibration_rot
+            )
+            self._views.append((c2a, np.linalg.inv(c2a), intr, believed, view_rng))
 
     @property
     def calibration_error(self) -> float:
@@ -259,6 +280,8 @@ class OraclePerception:
         cfg, rng, intr = self._cfg, self._rng, self._intr
         if not truth:
             return []
+        if self._views:
+            return self._observe_views(truth)
         boxes, depth, centres = image_boxes(truth, self._arm_to_cam, intr)
         vis, occ_depth = visible_fractions(boxes, depth, intr)
         shade = self._shade(boxes, depth)
@@ -300,14 +323,83 @@ class OraclePerception:
             )
         return self._identities(out)
 
-    def _shade(self, boxes: np.ndarray, depth: np.ndarray) -> np.ndarray:
-        """(N,) the fraction of each berry covered (and shaded) by the gripper's spheres."""
+    def _observe_views(self, truth: list[TrueBerry]) -> list[Berry3D]:
+        """:meth:`_observe` with several cameras (the module doc's multi-view rule)."""
+        cfg = self._cfg
+        views = [(self._arm_to_cam, self._intr, self.believed_camera_to_arm, self._rng)]
+        views += [(a2c, intr, believed, r) for _, a2c, intr, believed, r in self._views]
+        looks = []
+        for a2c, intr, believed, _ in views:
+            boxes, depth, centres = image_boxes(truth, a2c, intr)
+            vis, occ_depth = visible_fractions(boxes, depth, intr)
+            shade = self._shade(boxes, depth, a2c, intr)
+            looks.append((boxes, depth, centres, vis * (1.0 - shade), occ_depth, shade, believed))
+        n = len(truth)
+        # per view, one draw per berry per look (the first view's as one camera draws them)
+        draws = []
+        for v, (_, _, _, r) in enumerate(views):
+            if v == 0:
+                draws.append(
+                    [(r.random(), r.normal(size=3), r.normal(size=3), r.random()) for _ in range(n)]
+                )
+            else:
+                draws.append([(r.random(), r.normal(size=3), None, None) for _ in range(n)])
+        out = []
+        for i, b in enumerate(truth):
+            best, best_vis = -1, -1.0
+            for v, (_, depth, _, vis, _, _, _) in enumerate(looks):
+                if b.hidden or depth[i] <= 0.02 or vis[i] < cfg.min_visible:
+                    continue
+                if draws[v][i][0] < cfg.miss_rate + cfg.occlusion_miss * (1.0 - vis[i]):
+                    continue
+                if vis[i] > best_vis:
+                    best, best_vis = v, float(vis[i])
+            if best < 0:
+                continue  # missed in every view
+            _, depth, centres, vis, occ_depth, _, believed = looks[best]
+            noise = draws[best][i][1]
+            _, _, size_n, flip = draws[0][i]
+            scale = (depth[i] / 0.3) ** 2
+            c = centres[i] + noise * np.array(
+                [cfg.position_noise, cfg.position_noise, cfg.depth_noise * scale]
+            )
+            c[2] -= cfg.occlusion_bias * (1.0 - vis[i]) * max(0.0, depth[i] - occ_depth[i])
+            c_arm = believed[:3, :3] @ c + believed[:3, 3]
+            size = np.abs(b.box.size * (1.0 + cfg.size_noise * size_n))
+            size[1] = size[0]
+            cls = b.cls
+            shade0 = looks[0][5]
+            if flip < cfg.class_flip:
+                cls = "unripe" if cls == "ripe" else "ripe"
+            elif cls == "ripe" and flip < cfg.class_flip + cfg.shadow_flip * shade0[i]:
+                cls = "unripe"  # darkened by the gripper's shadow (the LED is by camera 1)
+            out.append(
+                Berry3D(
+                    box=Box3D(c_arm, size),
+                    cls=cls,
+                    score=float(min(1.0, 0.7 + 0.3 * vis[i])),
+                    track_id=b.id if cls == "ripe" else None,
+                    box_xyxy=looks[0][0][i].astype(np.float32),
+                )
+            )
+        return self._identities(out)
+
+    def _shade(
+        self,
+        boxes: np.ndarray,
+        depth: np.ndarray,
+        arm_to_cam: np.ndarray | None = None,
+        intrinsics: Intrinsics | None = None,
+    ) -> np.ndarray:
+        """(N,) the fraction of each berry covered (and shaded) by the gripper's spheres, in
+        the first camera or the one ``arm_to_cam`` and ``intrinsics`` give."""
         if self._occluders is None:
             return np.zeros(len(boxes))
         spheres = list(self._occluders())
         if not spheres:
             return np.zeros(len(boxes))
-        a2c, intr = self._arm_to_cam, self._intr
+        a2c = self._arm_to_cam if arm_to_cam is None else arm_to_cam
+        intr = self._intr if intrinsics is None else intrinsics
         cam = np.array([a2c[:3, :3] @ np.asarray(c) + a2c[:3, 3] for c, _ in spheres])
         z = np.maximum(cam[:, 2], 1e-6)
         discs = np.stack(

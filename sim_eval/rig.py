@@ -132,3 +132,24 @@ class CameraConfig:
         x /= np.linalg.norm(x)
         y = np.cross(z, x)
         return make_transform(np.stack([x, y, z], axis=1), np.array(self.position, float))
+
+
+def second_camera() -> CameraConfig:
+    """The optional second D435: on the robot's frame 0.2 m to the side of the first (+x, along
+    the row) and 5 cm nearer the row, at the first's height, converging on the same point of
+    the plant (0, 0.32, 0.33), about 35 deg round from the first's axis.
+
+    Why there: the obstacles the first camera misses are berries hidden behind front berries
+    along its line of sight; a view from the side looks past the front berries' flanks, as
+    a wider stereo baseline would (about 35 deg moves a berry 3 cm behind another by 2 cm
+    sideways in the image, more than a berry's radius). It hangs beside the arm's column,
+    where it stays clear of the arm's reach and of the row, as the first does, and it looks
+    at the same working volume, so both views cover the target's region."""
+    return CameraConfig(position=(0.2, 0.05, 0.25), look_at=(0.0, 0.32, 0.33))
+
+
+def robot_cameras(count: int) -> tuple[CameraConfig, ...]:
+    """The first ``count`` (1 or 2) cameras of the simulated robot, the first camera first."""
+    if count not in (1, 2):
+        raise ValueError(f"cameras: 1 or 2, got {count}")
+    return (CameraConfig(), second_camera())[:count]

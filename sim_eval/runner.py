@@ -17,7 +17,7 @@ from __future__ import annotations
 import time
 import traceback
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast
 
@@ -49,6 +49,7 @@ SCHEMA = 1
 
 def _world(task: EpisodeTask, suite: SuiteConfig) -> World:
     from strawpick.sim_eval.disturbance import with_disturbances
+    from strawpick.sim_eval.rig import robot_cameras
     from strawpick.sim_eval.scenario import generate, with_shake
     from strawpick.sim_eval.world import World, WorldConfig
 
@@ -57,26 +58,30 @@ def _world(task: EpisodeTask, suite: SuiteConfig) -> World:
         scenario = with_shake(scenario, suite.shake_amplitude, suite.shake_hz)
     # gusts and shake from the scene seed alone: every method meets the same ones
     scenario = with_disturbances(scenario, suite.disturbances, task.scene_seed)
-    return World(scenario, WorldConfig(settle_s=suite.settle_s))
+    extra = robot_cameras(suite.cameras)[1:]  # none with one camera
+    return World(scenario, WorldConfig(settle_s=suite.settle_s, extra_cameras=extra))
 
 
 class _LazyCamera:
-    """The simulated D435, created on its first use (the oracle never renders)."""
+    """The simulated D435, created on its first use (the oracle never renders); ``index`` k > 0
+    is the world's k-th extra camera, whose depth noise draws from ``(seed, k)``."""
 
-    def __init__(self, world: World, seed: int) -> None:
-        self._world, self._seed = world, seed
+    def __init__(self, world: World, seed: int, index: int = 0) -> None:
+        self._world, self._seed, self._index = world, seed, index
         self._cam: Any = None
 
     def _camera(self) -> Any:
         if self._cam is None:
             from strawpick.sim_eval.camera import SimCamera
 
-            self._cam = SimCamera(self._world, np.random.default_rng(self._seed))
+            seed = self._seed if self._index == 0 else [self._seed, self._index]
+            self._cam = SimCamera(self._world, np.random.default_rng(seed), self._index)
         return self._cam
 
     @property
     def intrinsics(self) -> Any:
-        return self._world.cfg.camera.intrinsics
+        cfg = self._world.cfg
+        return (cfg.camera if self._index == 0 else cfg.extra_cameras[self._index - 1]).intrinsics
 
     def grab(self) -> Any:
         return self._camera().grab()
@@ -136,7 +141,7 @@ def _perception(
     """The episode's PerceptionSource, answering at once in simulation time (the oracle; the
     ONNX loop, whose compute is wall time): :func:`_setup` charges the latency."""
     rng = np.random.default_rng(task.noise_seed)
-    cam = world.cfg.camera
+    cam, extra = world.cfg.camera, world.cfg.extra_cameras
     if task.perception == "oracle":
         return OraclePerception(
             truth_fn(world, recorder),
@@ -147,10 +152,14 @@ def _perception(
             rng,
             charge_latency=False,
             occluders=gripper_spheres(world),
+            extra_views=[(c.camera_to_arm, c.intrinsics) for c in extra],
         )
     from strawpick.runtime.bundle import perception_from_bundle  # the ONNX loop
 
-    return perception_from_bundle(str(task.model), robot.camera, robot.camera_to_arm)
+    views = [
+        (_LazyCamera(world, task.noise_seed, k + 1), c.camera_to_arm) for k, c in enumerate(extra)
+    ]
+    return perception_from_bundle(str(task.model), robot.camera, robot.camera_to_arm, views)
 
 
 def acquire_target(
@@ -488,14 +497,18 @@ def evaluate(
     figures: bool = True,
     video: int = 0,
     progress: bool = True,
+    cameras: int | None = None,
 ) -> Evaluation:
     """Run (or resume) a suite for ``methods``; write episodes.jsonl, report.{json,md},
-    config.yaml and the figures into ``out_dir``."""
+    config.yaml and the figures into ``out_dir``. cameras: the robot's cameras (1 or 2) in
+    place of the suite's ``cameras``."""
     from strawpick.sim_eval.parallel import run_tasks
     from strawpick.sim_eval.report import flatten_picks, render_markdown, write_report
     from strawpick.sim_eval.suites import episode_tasks, load_suite
 
     suite = load_suite(suite_name)
+    if cameras is not None:
+        suite = replace(suite, cameras=cameras)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     tasks = episode_tasks(suite, tuple(methods), perception, episodes, model)
@@ -516,6 +529,8 @@ def evaluate(
         "episodes_per_method": episodes or suite.episodes,
         "seed": suite.seed,
     }
+    if suite.cameras != 1:  # a one-camera report stays as it was
+        meta["cameras"] = suite.cameras
     report = write_report(records, meta, out)
     if figures:
         from strawpick.sim_eval.plots import write_figures

@@ -84,6 +84,9 @@ class SuiteConfig:
     )
     plant_radius: float = spec(0.1, unit="m", lo=0.0, hi=1.0, help="sequential: the plant")
     render: bool = False  # oracle: render camera frames anyway (videos); model always renders
+    cameras: int = spec(
+        1, lo=1, hi=2, help="the robot's cameras: 2 adds sim_eval.rig.second_camera, fused"
+    )
     scenario: ScenarioConfig = field(default_factory=ScenarioConfig)
     oracle: OracleConfig = field(default_factory=OracleConfig)
     disturbances: DisturbanceConfig = field(default_factory=DisturbanceConfig)

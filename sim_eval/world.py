@@ -30,7 +30,8 @@ HOME_Q = (0.6435, 2.4981, 0.05)  # tip at (0, 0.15, 0.05): under the camera, cle
 @dataclass(frozen=True)
 class WorldConfig:
     """The rig and physics around a scenario. settle_s: physics run before time 0 so the
-    berries hang at rest; home_q: (3,) arm joints at reset."""
+    berries hang at rest; home_q: (3,) arm joints at reset. extra_cameras: the robot's other
+    cameras (MJCF ``d435_2``, ...; none by default)."""
 
     scara: ScaraConfig = field(default_factory=ScaraConfig)
     gripper: GripperConfig = field(default_factory=GripperConfig)
@@ -38,6 +39,7 @@ class WorldConfig:
     physics: PhysicsConfig = field(default_factory=PhysicsConfig)
     settle_s: float = 1.5
     home_q: tuple[float, float, float] = HOME_Q
+    extra_cameras: tuple[CameraConfig, ...] = ()
 
     def __post_init__(self) -> None:
         check_range(self)
@@ -59,7 +61,7 @@ class World:
         self.scenario = scenario
         self.cfg = cfg or WorldConfig()
         c = self.cfg
-        self.xml = build_xml(scenario, c.scara, c.gripper, c.camera, c.physics)
+        self.xml = build_xml(scenario, c.scara, c.gripper, c.camera, c.physics, c.extra_cameras)
         if xml_filter is not None:
             self.xml = xml_filter(self.xml)
         self.model = mujoco.MjModel.from_xml_string(self.xml)
