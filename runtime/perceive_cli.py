@@ -2,12 +2,19 @@
 
     strawpick perceive --source realsense | recording DIR | sim [--bundle DIR | --model M.onnx]
                        [--descriptor D.onnx] [--calibration C.yaml] [--show | --out DIR]
+                       [--second-source KIND ... [--second-calibration C2.yaml]]
 
 Writes annotated frames (boxes, track ids, arm-frame positions) and ``snapshots.jsonl`` (one
 snapshot per frame) under ``--out``; ``--show`` opens a window instead (needs an OpenCV build
 with GUI support). Cameras come from the CLI's source table (:data:`strawpick.cli.CAMERA_SOURCES`):
 the simulator's is provided by ``strawpick.sim_eval`` and imported only for ``--source sim``;
 this module never imports the simulator.
+
+``--second-source`` adds the robot's second camera, from the same table (a second recording,
+or ``sim`` with the first's scenario and seed: the same world's second camera); its views are
+fused with the first's (:mod:`strawpick.runtime.fusion`). Its extrinsic comes from the
+bundle's calibration (``extra_cameras``), ``--second-calibration`` with ``--model``, or the
+simulator. The annotated frames are the first camera's; ``--record`` records the first.
 """
 
 from __future__ import annotations
@@ -47,6 +54,17 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "detector (default with the shipped detector: its shipped embedding head)",
     )
     parser.add_argument("--calibration", type=Path, help="camera -> arm YAML (with --model)")
+    parser.add_argument(
+        "--second-source",
+        nargs="+",
+        metavar="KIND",
+        help="a second camera, as --source (its views fused with the first's)",
+    )
+    parser.add_argument(
+        "--second-calibration",
+        type=Path,
+        help="the second camera's camera -> arm YAML (with --model and --second-source)",
+    )
     parser.add_argument("--config", type=Path, help="perception YAML (with --model)")
     parser.add_argument("--target", type=int, help="track id to follow as the target")
     parser.add_argument("--frames", type=int, default=0, help="stop after N frames (0: all)")
@@ -70,7 +88,12 @@ def _camera(source: list[str]) -> OpenedCamera:
     return open_camera(source[1:])
 
 
-def _loop(args: argparse.Namespace, camera: Any, sim_extrinsic: np.ndarray | None) -> Any:
+def _loop(
+    args: argparse.Namespace,
+    camera: Any,
+    sim_extrinsic: np.ndarray | None,
+    second: OpenedCamera | None = None,
+) -> Any:
     from strawpick.runtime.bundle import load_bundle, perception_loop
     from strawpick.runtime.calibration import load_extrinsic
     from strawpick.runtime.detector import OnnxDetector
@@ -79,7 +102,13 @@ def _loop(args: argparse.Namespace, camera: Any, sim_extrinsic: np.ndarray | Non
     from strawpick.runtime.zoo import DETECTOR, EMBEDDING_HEAD, shipped
 
     if args.bundle is not None:
-        return perception_loop(load_bundle(args.bundle), camera)
+        bundle = load_bundle(args.bundle)
+        if second is not None and not bundle.extra_cameras_to_arm:
+            raise UsageError(
+                f"--second-source: the bundle {args.bundle} calibrates one camera "
+                "(strawpick export bundle --second-calibration)"
+            )
+        return perception_loop(bundle, camera, [second.camera] if second is not None else [])
     # no model given: the project's own shipped detector and its embedding head (models/zoo)
     model = args.model or shipped(DETECTOR)
     descriptor_path = args.descriptor or (None if args.model else shipped(EMBEDDING_HEAD))
@@ -96,7 +125,23 @@ def _loop(args: argparse.Namespace, camera: Any, sim_extrinsic: np.ndarray | Non
         if descriptor_path and config.use_descriptor
         else None
     )
-    return PerceptionLoop(camera, detector, extrinsic, config, descriptor, detector.class_names)
+    views = []
+    if second is not None:
+        if args.second_calibration is not None:
+            views.append((second.camera, load_extrinsic(args.second_calibration)))
+        elif second.camera_to_arm is not None:
+            views.append((second.camera, second.camera_to_arm))
+        else:
+            raise UsageError("--second-source needs --second-calibration C2.yaml (with --model)")
+    return PerceptionLoop(
+        camera,
+        detector,
+        extrinsic,
+        config,
+        descriptor,
+        detector.class_names,
+        extra_views=views,
+    )
 
 
 def _show(image: np.ndarray) -> bool:
@@ -120,7 +165,8 @@ def run(args: argparse.Namespace) -> int:
     camera, sim_extrinsic = _camera(args.source)
     if args.record is not None:
         camera = RecordingTap(camera, SessionRecorder(args.record, camera.intrinsics))
-    loop = _loop(args, camera, sim_extrinsic)
+    second = _camera(args.second_source) if args.second_source else None
+    loop = _loop(args, camera, sim_extrinsic, second)
     loop.set_target(args.target)
     log = None
     if args.out is not None:
@@ -155,6 +201,8 @@ def run(args: argparse.Namespace) -> int:
         if log is not None:
             log.close()
         camera.close()
+        if second is not None:
+            second.camera.close()
     target = "" if args.target is not None else "; no --target: no target followed"
     print(
         watch.summary() + target + (f"; wrote {args.out}/snapshots.jsonl" if args.out else ""),

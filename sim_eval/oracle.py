@@ -49,6 +49,7 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from types import MappingProxyType
+from typing import Any
 
 import numpy as np
 
@@ -336,7 +337,7 @@ class OraclePerception:
             looks.append((boxes, depth, centres, vis * (1.0 - shade), occ_depth, shade, believed))
         n = len(truth)
         # per view, one draw per berry per look (the first view's as one camera draws them)
-        draws = []
+        draws: list[list[tuple[Any, ...]]] = []
         for v, (_, _, _, r) in enumerate(views):
             if v == 0:
                 draws.append(
