@@ -137,3 +137,16 @@ def test_two_camera_episode_runs_and_reports_its_cameras(tmp_path):
         progress=False,
     )
     assert "cameras" not in one.report["meta"]
+
+
+def test_the_cameras_option_is_checked(tmp_path, capsys):
+    from strawpick.cli import main
+    from strawpick.config import ConfigError
+    from strawpick.sim_eval.suites import SuiteConfig
+
+    assert SuiteConfig(cameras=2).cameras == 2
+    with pytest.raises(ConfigError, match="cameras"):
+        SuiteConfig(cameras=3)
+    with pytest.raises(SystemExit):
+        main(["sim", "eval", "--suite", "smoke", "--cameras", "3", "--out", str(tmp_path)])
+    assert "--cameras: invalid choice: 3" in capsys.readouterr().err
