@@ -13,7 +13,8 @@ berries with the one tracker, so a track id names a berry whichever view sees it
 works in the first camera's image: a fused berry that camera saw keeps its detection box there,
 one only another view saw is tracked on its fused 3D box projected into the first camera's
 image, and its appearance features are cut from the view that saw it (the first camera's
-when it did).
+when it did). Only localised detections are fused, so a detection no view could localise (no
+valid depth of its colour) is not tracked, where one camera's loop tracks it unlocalised.
 
 The target is named by track id (:meth:`set_target`). While the tracker does not report it in a
 frame, the snapshot carries its last known position with ``target_stale`` True, while the
