@@ -45,7 +45,8 @@ control:
   predict_window: 6
   predict_horizon: 0.12
   predict_max_shift: 0.03
-  visual_loop: true       # hybrid_plus: every stage follows the predicted target (docs/planner.md)
+  visual_loop: true       # hybrid_plus: every stage follows the predicted target; false scored
+                          # higher on cluster-large (docs/planner.md, "Closed visual loop, measured")
   loop_max_shift: 0.008   # and from stage 2 on, the prediction's cap (the target is in the ring)
 recovery:                 # hybrid_plus only; see docs/planner.md, "Recoveries"
   pushed_up: true         # stage 3: not past the cutter after the expected rise -> lower, retry
