@@ -205,23 +205,12 @@ class PerceptionLoop:
         t0 = time.perf_counter()
         frame = self.camera.grab()
         t1 = time.perf_counter()
-        detected: DetectedFrame | None = None
-        if self._frame_detector is not None:  # with the maps the appearance model reads
-            detected = self._frame_detector.detect_frame(frame.color, self.maps)
-            detections = detected.detections
-        else:
-            detections = self.detector.detect(frame.color)
+        detections, detected = self._detect(frame)
         t2 = time.perf_counter()
         rows = self._tracked_rows(detections)
         features = self._features(frame, detections, detected, rows)
         t3 = time.perf_counter()
-        # the tracker sees the tracked classes only (the target class): the obstacles are
-        # localised below untracked, by design, not dropped by the tracker as a mistake
-        self.tracker.predict()
-        track_ids = np.full(len(detections), -1, np.int64)
-        for out in self.tracker.update(detections.select(rows), features):
-            if out.detection_index >= 0:
-                track_ids[rows[out.detection_index]] = out.track_id
+        track_ids = self._track(detections, rows, features)
         t4 = time.perf_counter()
         loc = localise(
             frame.color,
@@ -239,6 +228,19 @@ class PerceptionLoop:
         snapshot = self._snapshot(frame.timestamp, berries, latency)
         self.last = PerceptionStep(frame, detections, track_ids, loc, snapshot)
         return self.last
+
+    def _track(
+        self, detections: Detections, rows: np.ndarray, features: np.ndarray | None
+    ) -> np.ndarray:
+        """(N,) the track id of each detection, -1 where it has none. The tracker sees the
+        tracked classes only (``rows``, the target class): the obstacles are localised
+        untracked, by design, not dropped by the tracker as a mistake."""
+        self.tracker.predict()
+        track_ids = np.full(len(detections), -1, np.int64)
+        for out in self.tracker.update(detections.select(rows), features):
+            if out.detection_index >= 0:
+                track_ids[rows[out.detection_index]] = out.track_id
+        return track_ids
 
     def _detect(self, frame: RGBDFrame) -> tuple[Detections, DetectedFrame | None]:
         if self._frame_detector is not None:  # with the maps the appearance model reads
@@ -282,11 +284,7 @@ class PerceptionLoop:
         rows = self._tracked_rows(detections)
         features = self._view_features(views, detected, fused, rows, detections)
         t4 = time.perf_counter()
-        self.tracker.predict()
-        track_ids = np.full(len(detections), -1, np.int64)
-        for out in self.tracker.update(detections.select(rows), features):
-            if out.detection_index >= 0:
-                track_ids[rows[out.detection_index]] = out.track_id
+        track_ids = self._track(detections, rows, features)
         t5 = time.perf_counter()
         centre_cam0 = fused.centre @ arm_to_cam0[:3, :3].T + arm_to_cam0[:3, 3]
         n_pixels = np.zeros(len(fused), np.int64)

@@ -300,29 +300,60 @@ class OraclePerception:
                 continue
             if u < cfg.miss_rate + cfg.occlusion_miss * (1.0 - vis[i]):
                 continue
-            scale = (depth[i] / 0.3) ** 2
-            c = centres[i] + noise * np.array(
-                [cfg.position_noise, cfg.position_noise, cfg.depth_noise * scale]
-            )
-            c[2] -= cfg.occlusion_bias * (1.0 - vis[i]) * max(0.0, depth[i] - occ_depth[i])
-            c_arm = self.believed_camera_to_arm[:3, :3] @ c + self.believed_camera_to_arm[:3, 3]
-            size = np.abs(b.box.size * (1.0 + cfg.size_noise * size_n))
-            size[1] = size[0]  # the paper's symmetry: width = length
-            cls = b.cls
-            if flip < cfg.class_flip:
-                cls = "unripe" if cls == "ripe" else "ripe"
-            elif cls == "ripe" and flip < cfg.class_flip + cfg.shadow_flip * shade[i]:
-                cls = "unripe"  # darkened by the gripper's shadow
             out.append(
-                Berry3D(
-                    box=Box3D(c_arm, size),
-                    cls=cls,
-                    score=float(min(1.0, 0.7 + 0.3 * vis[i])),
-                    track_id=b.id if cls == "ripe" else None,
-                    box_xyxy=boxes[i].astype(np.float32),
+                self._seen(
+                    b,
+                    centres[i],
+                    float(depth[i]),
+                    float(vis[i]),
+                    float(occ_depth[i]),
+                    self.believed_camera_to_arm,
+                    (noise, size_n, flip),
+                    float(shade[i]),
+                    boxes[i],
                 )
             )
         return self._identities(out)
+
+    def _seen(
+        self,
+        b: TrueBerry,
+        centre: np.ndarray,
+        depth: float,
+        vis: float,
+        occ_depth: float,
+        believed: np.ndarray,
+        draws: tuple[np.ndarray, np.ndarray, float],
+        shade: float,
+        box: np.ndarray,
+    ) -> Berry3D:
+        """The berry ``b`` as one look reports it: its camera-frame ``centre`` [m] at ``depth``
+        with the look's noise and occlusion bias (``vis``: its visible fraction, ``occ_depth``:
+        its occluder's depth), in the arm frame through the ``believed`` extrinsic, its size
+        noisy, its class flipped by chance or by the gripper's ``shade``; ``draws`` = (centre
+        noise (3,), size noise (3,), class draw), ``box`` its image box."""
+        cfg = self._cfg
+        noise, size_n, flip = draws
+        scale = (depth / 0.3) ** 2
+        c = centre + noise * np.array(
+            [cfg.position_noise, cfg.position_noise, cfg.depth_noise * scale]
+        )
+        c[2] -= cfg.occlusion_bias * (1.0 - vis) * max(0.0, depth - occ_depth)
+        c_arm = believed[:3, :3] @ c + believed[:3, 3]
+        size = np.abs(b.box.size * (1.0 + cfg.size_noise * size_n))
+        size[1] = size[0]  # the paper's symmetry: width = length
+        cls = b.cls
+        if flip < cfg.class_flip:
+            cls = "unripe" if cls == "ripe" else "ripe"
+        elif cls == "ripe" and flip < cfg.class_flip + cfg.shadow_flip * shade:
+            cls = "unripe"  # darkened by the gripper's shadow (the LED is by the first camera)
+        return Berry3D(
+            box=Box3D(c_arm, size),
+            cls=cls,
+            score=float(min(1.0, 0.7 + 0.3 * vis)),
+            track_id=b.id if cls == "ripe" else None,
+            box_xyxy=box.astype(np.float32),
+        )
 
     def _observe_views(self, truth: list[TrueBerry]) -> list[Berry3D]:
         """:meth:`_observe` with several cameras (the module doc's multi-view rule)."""
@@ -358,29 +389,18 @@ class OraclePerception:
             if best < 0:
                 continue  # missed in every view
             _, depth, centres, vis, occ_depth, _, believed = looks[best]
-            noise = draws[best][i][1]
             _, _, size_n, flip = draws[0][i]
-            scale = (depth[i] / 0.3) ** 2
-            c = centres[i] + noise * np.array(
-                [cfg.position_noise, cfg.position_noise, cfg.depth_noise * scale]
-            )
-            c[2] -= cfg.occlusion_bias * (1.0 - vis[i]) * max(0.0, depth[i] - occ_depth[i])
-            c_arm = believed[:3, :3] @ c + believed[:3, 3]
-            size = np.abs(b.box.size * (1.0 + cfg.size_noise * size_n))
-            size[1] = size[0]
-            cls = b.cls
-            shade0 = looks[0][5]
-            if flip < cfg.class_flip:
-                cls = "unripe" if cls == "ripe" else "ripe"
-            elif cls == "ripe" and flip < cfg.class_flip + cfg.shadow_flip * shade0[i]:
-                cls = "unripe"  # darkened by the gripper's shadow (the LED is by camera 1)
             out.append(
-                Berry3D(
-                    box=Box3D(c_arm, size),
-                    cls=cls,
-                    score=float(min(1.0, 0.7 + 0.3 * vis[i])),
-                    track_id=b.id if cls == "ripe" else None,
-                    box_xyxy=looks[0][0][i].astype(np.float32),
+                self._seen(
+                    b,
+                    centres[i],
+                    float(depth[i]),
+                    float(vis[i]),
+                    float(occ_depth[i]),
+                    believed,
+                    (draws[best][i][1], size_n, flip),
+                    float(looks[0][5][i]),
+                    looks[0][0][i],
                 )
             )
         return self._identities(out)
